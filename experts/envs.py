@@ -1,0 +1,128 @@
+"""The env factory: panda-gym headless, fixed horizon, reseeded every reset, optional learned reward."""
+
+import contextlib
+import os
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from experts.seeding import Stream, draw_seeds, stream_rng
+from irl.errors import UserError
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Any:
+    """Silence the process's stdout file descriptor (C extensions write to it directly)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+with _quiet_stdout():  # pybullet prints its build time on import
+    import panda_gym  # noqa: F401,E402  (registers the Panda envs)
+
+#: info keys where the true task's signal is kept, for evaluation only.
+TRUE_REWARD = "true_reward"
+TRUE_SUCCESS = "is_success"
+
+
+class FixedHorizon(gym.Wrapper):
+    """Runs every episode for exactly ``horizon`` steps: reaching the goal never terminates it.
+
+    panda-gym v3 sets ``terminated`` on success; variable-length episodes would make feature expectations
+    measure episode length. The true reward and success stay in ``info`` for evaluation.
+    """
+
+    def __init__(self, env: gym.Env, horizon: int) -> None:
+        super().__init__(env)
+        self.horizon = horizon
+        self._steps = 0
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
+        self._steps = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, _terminated, _truncated, info = self.env.step(action)
+        self._steps += 1
+        info[TRUE_REWARD] = float(reward)
+        info[TRUE_SUCCESS] = bool(info.get("is_success", False))
+        return obs, float(reward), False, self._steps >= self.horizon, info
+
+
+class ReseedEachReset(gym.Wrapper):
+    """Owns a generator and passes a fresh seed to every ``reset``.
+
+    panda-gym 3.0.7 reseeds its goal sampler from OS entropy on every unseeded ``reset()``, and SB3's
+    vector envs pass a seed only once, so without this only the first episode would be reproducible.
+    """
+
+    def __init__(self, env: gym.Env, stream: Stream, seed: int) -> None:
+        super().__init__(env)
+        self._stream, self._rng = stream, stream_rng(stream, seed)
+        self.action_space.seed(seed)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        if seed is None:
+            seed = int(draw_seeds(self._stream, self._rng, 1)[0])
+        return self.env.reset(seed=seed, options=options)
+
+
+class LearnedReward(gym.Wrapper):
+    """Replaces the task reward by w.phi, in ``step`` and in ``compute_reward`` (HER's relabelling).
+
+    Nothing the learner sees comes from the env's own reward: HER calls ``compute_reward`` on this
+    wrapper, which never delegates to the env's.
+    """
+
+    def __init__(self, env: gym.Env, reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> None:
+        super().__init__(env)
+        self.reward_fn = reward_fn
+
+    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict]:
+        obs, _true_reward, terminated, truncated, info = self.env.step(action)
+        reward = float(self.reward_fn(obs["achieved_goal"], obs["desired_goal"]))
+        return obs, reward, terminated, truncated, info
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        return np.asarray(self.reward_fn(achieved_goal, desired_goal), dtype=np.float32)
+
+
+def make_base_env(env_id: str) -> gym.Env:
+    """The raw panda-gym env, headless (DIRECT + Tiny renderer), without gymnasium's wrappers."""
+    try:
+        spec = gym.spec(env_id)
+    except gym.error.Error:
+        raise UserError(f"unknown env id {env_id!r}; use PandaReach-v3") from None
+    with _quiet_stdout():  # pybullet's C code prints its argv on connect
+        env = gym.make(spec, render_mode="rgb_array", renderer="Tiny", disable_env_checker=True).unwrapped
+    if not isinstance(env.observation_space, gym.spaces.Dict) or "desired_goal" not in env.observation_space.spaces:
+        raise UserError(f"env {env_id!r} is not goal-conditioned; use PandaReach-v3")
+    return env
+
+
+def make_env(
+    env_id: str,
+    *,
+    horizon: int,
+    stream: Stream,
+    seed: int,
+    reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+) -> gym.Env:
+    """A fixed-horizon, reseeding env; with ``reward_fn`` the learner sees only that reward."""
+    env: gym.Env = ReseedEachReset(FixedHorizon(make_base_env(env_id), horizon), stream, seed)
+    if reward_fn is not None:
+        env = LearnedReward(env, reward_fn)
+    return env
+
+
+def success_threshold(env: gym.Env) -> float:
+    return float(env.unwrapped.task.distance_threshold)

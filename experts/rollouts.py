@@ -1,0 +1,109 @@
+"""Rolling policies out for exactly T steps on chosen reset seeds, many envs in lockstep."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from experts.envs import TRUE_REWARD, TRUE_SUCCESS, make_env
+from experts.policies import Policy
+from experts.seeding import Stream
+
+
+@dataclass(frozen=True)
+class Episodes:
+    """Fixed-horizon episodes; E episodes of T steps.
+
+    Attributes:
+        observation: (E, T + 1, obs_dim), states s_0 .. s_T.
+        achieved_goal: (E, T + 1, 3), end-effector positions.
+        desired_goal: (E, T + 1, 3), the goal (constant within an episode).
+        action: (E, T, 3).
+        true_reward: (E, T), the task's sparse reward after each action.
+        success: (E, T), whether the state after action t is within the threshold.
+        seeds: (E,), the reset seed of each episode.
+    """
+
+    observation: np.ndarray
+    achieved_goal: np.ndarray
+    desired_goal: np.ndarray
+    action: np.ndarray
+    true_reward: np.ndarray
+    success: np.ndarray
+    seeds: np.ndarray
+
+    def __post_init__(self) -> None:
+        e, t1 = self.achieved_goal.shape[:2]
+        expected = {
+            "observation": (e, t1),
+            "desired_goal": (e, t1),
+            "action": (e, t1 - 1),
+            "true_reward": (e, t1 - 1),
+            "success": (e, t1 - 1),
+            "seeds": (e,),
+        }
+        for name, lead in expected.items():
+            if getattr(self, name).shape[: len(lead)] != lead:
+                raise ValueError(f"episodes field {name} has shape {getattr(self, name).shape}, needs {lead}")
+
+    @property
+    def horizon(self) -> int:
+        return self.action.shape[1]
+
+    def __len__(self) -> int:
+        return self.action.shape[0]
+
+    @property
+    def final_success(self) -> np.ndarray:
+        """(E,) success at the last step: the arm is at the goal when the episode ends."""
+        return self.success[:, -1]
+
+    @property
+    def returns(self) -> np.ndarray:
+        """(E,) undiscounted true return."""
+        return self.true_reward.sum(axis=1)
+
+    @staticmethod
+    def concatenate(parts: "list[Episodes]") -> "Episodes":
+        fields = Episodes.__dataclass_fields__
+        return Episodes(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in fields})
+
+
+class RolloutRunner:
+    """Keeps ``n_envs`` envs alive and rolls policies out on them in lockstep, with batched inference."""
+
+    def __init__(self, env_id: str, horizon: int, n_envs: int = 8) -> None:
+        self.horizon = horizon
+        self.envs = [make_env(env_id, horizon=horizon, stream=Stream.EVALUATION, seed=i) for i in range(n_envs)]
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    def run(self, policy: Policy, seeds: np.ndarray) -> Episodes:
+        """Roll ``policy`` out once per reset seed in ``seeds``."""
+        n = len(self.envs)
+        return Episodes.concatenate([self._run_batch(policy, seeds[i : i + n]) for i in range(0, len(seeds), n)])
+
+    def _run_batch(self, policy: Policy, seeds: np.ndarray) -> Episodes:
+        envs, T = self.envs[: len(seeds)], self.horizon
+        frames = [env.reset(seed=int(s))[0] for env, s in zip(envs, seeds, strict=True)]
+        obs = {k: [np.stack([f[k] for f in frames])] for k in frames[0]}
+        actions, rewards, successes = [], [], []
+        for _ in range(T):
+            batch = {k: v[-1] for k, v in obs.items()}
+            action = np.asarray(policy(batch), dtype=np.float32)
+            steps = [env.step(a) for env, a in zip(envs, action, strict=True)]
+            for k in obs:
+                obs[k].append(np.stack([s[0][k] for s in steps]))
+            actions.append(action)
+            rewards.append([s[4][TRUE_REWARD] for s in steps])
+            successes.append([s[4][TRUE_SUCCESS] for s in steps])
+        return Episodes(
+            observation=np.stack(obs["observation"], axis=1),
+            achieved_goal=np.stack(obs["achieved_goal"], axis=1),
+            desired_goal=np.stack(obs["desired_goal"], axis=1),
+            action=np.stack(actions, axis=1),
+            true_reward=np.asarray(rewards, dtype=np.float64).T,
+            success=np.asarray(successes, dtype=bool).T,
+            seeds=np.asarray(seeds, dtype=np.int64),
+        )

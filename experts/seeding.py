@@ -1,0 +1,38 @@
+"""Disjoint seed streams, so training, demonstrations and evaluation never share a goal seed."""
+
+from enum import IntEnum
+
+import numpy as np
+
+_STREAM_WIDTH = 2**27
+
+
+class Stream(IntEnum):
+    """Each stream owns the reset seeds [value * 2**27, (value + 1) * 2**27)."""
+
+    EXPERT_TRAIN = 0
+    EXPERT_EVAL = 1
+    DEMOS = 2
+    APPRENTICE_TRAIN = 3
+    MU_ROLLOUTS = 4
+    EVALUATION = 5
+
+
+def stream_rng(stream: Stream, root_seed: int, salt: int = 0) -> np.random.Generator:
+    """A generator owned by one stream, reproducible from (root_seed, salt)."""
+    return np.random.default_rng([root_seed, int(stream), salt])
+
+
+def draw_seeds(stream: Stream, rng: np.random.Generator, count: int) -> np.ndarray:
+    """``count`` reset seeds inside ``stream``'s range, shape (count,)."""
+    return int(stream) * _STREAM_WIDTH + rng.integers(0, _STREAM_WIDTH, size=count)
+
+
+def episode_seeds(stream: Stream, root_seed: int, count: int, salt: int = 0) -> np.ndarray:
+    """``count`` reset seeds of ``stream``, reproducible from (root_seed, salt), shape (count,)."""
+    return draw_seeds(stream, stream_rng(stream, root_seed, salt), count)
+
+
+def stream_of(seed: int) -> Stream:
+    """The stream a reset seed was drawn from."""
+    return Stream(int(seed) // _STREAM_WIDTH)

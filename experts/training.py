@@ -1,0 +1,138 @@
+"""SB3 TD3 / DDPG with Hindsight Experience Replay, for the expert (true reward) and apprentices (w.phi)."""
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import DDPG, TD3, HerReplayBuffer
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import DictReplayBuffer
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from experts.envs import make_env
+from experts.seeding import Stream
+from irl.errors import UserError
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"td3": TD3, "ddpg": DDPG}
+
+
+@dataclass(frozen=True)
+class AgentSettings:
+    """What an SB3 learner needs; mirrors the [expert] / [apprentice] config sections."""
+
+    algo: str
+    timesteps: int
+    learning_rate: float
+    batch_size: int
+    tau: float
+    gamma: float
+    net_arch: tuple[int, ...]
+    buffer_size: int
+    learning_starts: int
+    her_strategy: str
+    her_k: int
+    noise: str
+    noise_sigma: float
+
+
+def _action_noise(settings: AgentSettings, action_dim: int) -> Any:
+    mean, sigma = np.zeros(action_dim), settings.noise_sigma * np.ones(action_dim)
+    if settings.noise == "gaussian":
+        return NormalActionNoise(mean, sigma)
+    if settings.noise == "ornstein-uhlenbeck":
+        return OrnsteinUhlenbeckActionNoise(mean, sigma)
+    return None
+
+
+def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
+    """A fresh TD3 or DDPG model with a HER replay buffer on ``env`` (a VecEnv)."""
+    if settings.algo not in ALGORITHMS:
+        raise UserError(f"unknown algorithm {settings.algo!r}; choose one of {', '.join(ALGORITHMS)}")
+    torch.set_num_threads(1)  # one thread is fastest for these small networks, and deterministic
+    return ALGORITHMS[settings.algo](
+        "MultiInputPolicy",
+        env,
+        learning_rate=settings.learning_rate,
+        buffer_size=settings.buffer_size,
+        learning_starts=settings.learning_starts,
+        batch_size=settings.batch_size,
+        tau=settings.tau,
+        gamma=settings.gamma,
+        train_freq=1,
+        gradient_steps=1,
+        action_noise=_action_noise(settings, env.action_space.shape[0]),
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs={"n_sampled_goal": settings.her_k, "goal_selection_strategy": settings.her_strategy},
+        policy_kwargs={"net_arch": list(settings.net_arch)},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+def training_env(
+    env_id: str,
+    horizon: int,
+    stream: Stream,
+    seed: int,
+    reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+) -> DummyVecEnv:
+    """One monitored env in a DummyVecEnv: HER calls ``compute_reward`` on env 0 only."""
+    return DummyVecEnv(
+        [lambda: Monitor(make_env(env_id, horizon=horizon, stream=stream, seed=seed, reward_fn=reward_fn))]
+    )
+
+
+def train(
+    settings: AgentSettings,
+    env_id: str,
+    horizon: int,
+    seed: int,
+    stream: Stream,
+    reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    progress_bar: bool | None = None,
+) -> tuple[BaseAlgorithm, dict[str, Any]]:
+    """Train a model for ``settings.timesteps`` env steps; return it with its training metrics.
+
+    With ``reward_fn`` the env's reward and ``compute_reward`` are replaced by it (apprentice training);
+    without, the learner optimises the true task reward (expert training).
+    """
+    env = training_env(env_id, horizon, stream, seed, reward_fn)
+    model = build_model(settings, env, seed)
+    if progress_bar is None:
+        progress_bar = sys.stderr.isatty()
+    start = time.perf_counter()
+    model.learn(total_timesteps=settings.timesteps, progress_bar=progress_bar)
+    wall = time.perf_counter() - start
+    env.close()
+    return model, {"algo": settings.algo, "timesteps": settings.timesteps, "train_wall_s": round(wall, 3)}
+
+
+def load_model(path: Path) -> BaseAlgorithm:
+    """Load a saved TD3/DDPG model; a missing or unreadable file is a :class:`UserError`."""
+    if not path.is_file():
+        raise UserError(f"model file {path} does not exist; run the stage that trains it first")
+    # Acting needs no replay buffer; HER's would demand an env, so load with a tiny plain one.
+    no_buffer = {"replay_buffer_class": DictReplayBuffer, "replay_buffer_kwargs": {}, "buffer_size": 1}
+    errors = []
+    for cls in ALGORITHMS.values():
+        try:
+            return cls.load(path, device="cpu", custom_objects=no_buffer)
+        except Exception as exc:  # noqa: BLE001  (SB3 raises many types for a wrong class or a bad file)
+            errors.append(f"{cls.__name__}: {exc}")
+    raise UserError(f"model file {path} cannot be loaded as TD3 or DDPG ({errors[0]}); retrain with --force")
+
+
+def save_model(model: BaseAlgorithm, path: Path) -> None:
+    """Save an SB3 model to ``path`` atomically."""
+    from irl.artifacts import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        model.save(handle)

@@ -1,0 +1,16 @@
+"""Goal-relative feature maps phi(achieved_goal, desired_goal) -> [0, 1]^k and their expectations.
+
+Depends on numpy only, so the IRL maths can be tested without a simulator.
+"""
+
+from features.expectations import FeatureExpectations, estimate_feature_expectations
+from features.maps import FEATURE_MAPS, FeatureMap, UnknownFeatureMapError, get_feature_map
+
+__all__ = [
+    "FEATURE_MAPS",
+    "FeatureExpectations",
+    "FeatureMap",
+    "UnknownFeatureMapError",
+    "estimate_feature_expectations",
+    "get_feature_map",
+]

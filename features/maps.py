@@ -1,0 +1,99 @@
+"""Named feature maps of the goal-relative state.
+
+phi depends only on (achieved_goal, desired_goal) because that is all HER hands to ``compute_reward``
+when it relabels goals. Every component is bounded in [0, 1] and expressed relative to the goal: raw
+coordinates cannot say "near the goal". The success indicator at the task's threshold is always the
+first component, so the true sparse reward ``-(d >= threshold)`` equals ``phi[..., 0] - 1`` and the
+IRL problem is realisable.
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+#: panda-gym's Reach success threshold (``task.distance_threshold``), in metres.
+REACH_THRESHOLD = 0.05
+
+
+class UnknownFeatureMapError(KeyError):
+    """Raised for a feature-map name that is not in the registry."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+@dataclass(frozen=True)
+class FeatureMap:
+    """A feature map and the names of its components.
+
+    Attributes:
+        name: registry name, stored with every artifact computed with this map.
+        component_names: one label per component, for reports; length k.
+        fn: maps achieved and desired goals of shape (..., 3) to features of shape (..., k).
+    """
+
+    name: str
+    component_names: tuple[str, ...]
+    fn: Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+    @property
+    def dim(self) -> int:
+        return len(self.component_names)
+
+    def __call__(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+        achieved_goal = np.asarray(achieved_goal, dtype=np.float64)
+        desired_goal = np.asarray(desired_goal, dtype=np.float64)
+        if achieved_goal.shape != desired_goal.shape or achieved_goal.shape[-1:] != (3,):
+            raise ValueError(
+                f"feature map {self.name!r} needs goals of equal shape (..., 3), "
+                f"got {achieved_goal.shape} and {desired_goal.shape}"
+            )
+        return self.fn(achieved_goal, desired_goal)
+
+
+def _rbf_map(threshold: float, scales: tuple[float, ...], axis_scale: float | None) -> Callable:
+    def phi(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+        offset = achieved_goal - desired_goal
+        distance = np.linalg.norm(offset, axis=-1, keepdims=True)
+        parts = [(distance < threshold).astype(np.float64)]
+        parts += [np.exp(-0.5 * (distance / s) ** 2) for s in scales]
+        if axis_scale is not None:
+            parts.append(0.5 + 0.5 * np.tanh(offset / axis_scale))
+        return np.concatenate(parts, axis=-1)
+
+    return phi
+
+
+def _reach_rbf() -> FeatureMap:
+    scales = (0.05, 0.1, 0.2)
+    return FeatureMap(
+        name="reach_rbf",
+        component_names=("success", *(f"rbf_{s * 100:g}cm" for s in scales)),
+        fn=_rbf_map(REACH_THRESHOLD, scales, axis_scale=None),
+    )
+
+
+def _reach_rbf_axes() -> FeatureMap:
+    scales = (0.05, 0.1, 0.2)
+    return FeatureMap(
+        name="reach_rbf_axes",
+        component_names=("success", *(f"rbf_{s * 100:g}cm" for s in scales), "dx", "dy", "dz"),
+        fn=_rbf_map(REACH_THRESHOLD, scales, axis_scale=0.1),
+    )
+
+
+FEATURE_MAPS: dict[str, Callable[[], FeatureMap]] = {
+    "reach_rbf": _reach_rbf,
+    "reach_rbf_axes": _reach_rbf_axes,
+}
+
+
+def get_feature_map(name: str) -> FeatureMap:
+    """Return the registered feature map ``name``; raise :class:`UnknownFeatureMapError` otherwise."""
+    try:
+        return FEATURE_MAPS[name]()
+    except KeyError:
+        raise UnknownFeatureMapError(
+            f"unknown feature map {name!r}; choose one of: {', '.join(sorted(FEATURE_MAPS))}"
+        ) from None

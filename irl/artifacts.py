@@ -1,0 +1,112 @@
+"""Atomic artifact writes and the freshness rule that lets finished stages be skipped."""
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from irl.errors import UserError
+
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+def _ensure_dir(path: Path) -> None:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise UserError(f"{path} exists and is not a directory; choose another --run-dir") from None
+    except PermissionError:
+        raise UserError(f"cannot create {path}: permission denied; choose a writable --run-dir") from None
+
+
+@contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` in one rename."""
+    _ensure_dir(path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp's 0600 would make artifacts private to their writer
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_text(path: Path, text: str) -> None:
+    try:
+        with atomic_path(path) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise UserError(f"cannot write {path}: {exc.strerror}; free space or choose another --run-dir") from exc
+
+
+def write_json(path: Path, data: Any) -> None:
+    write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n")
+
+
+def write_if_changed(path: Path, text: str) -> bool:
+    """Write ``text`` only if it differs, so the file's mtime records the last real change."""
+    if path.is_file() and path.read_text(encoding="utf-8") == text:
+        return False
+    write_text(path, text)
+    return True
+
+
+def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    try:
+        with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+            np.savez_compressed(handle, **arrays)
+    except OSError as exc:
+        raise UserError(f"cannot write {path}: {exc.strerror}; free space or choose another --run-dir") from exc
+
+
+def read_json(path: Path, what: str, stage: str) -> Any:
+    """Read a JSON artifact; a missing or corrupt file names the stage that makes it."""
+    if not path.is_file():
+        raise UserError(f"{what} {path} does not exist; run `irl {stage}` first")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise UserError(f"{what} {path} is not valid JSON ({exc}); rerun `irl {stage} --force`") from None
+
+
+def make_staging_dir(final: Path) -> Path:
+    """A fresh temporary folder beside ``final``, to be renamed onto it when complete."""
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
+    os.chmod(tmp, 0o777 & ~_UMASK)
+    return tmp
+
+
+def remove_leftovers(directory: Path) -> None:
+    """Delete temporary files and folders a killed process left behind."""
+    for leftover in directory.glob(".*.tmp"):
+        if leftover.is_dir():
+            shutil.rmtree(leftover, ignore_errors=True)
+        else:
+            leftover.unlink(missing_ok=True)
+
+
+def is_up_to_date(outputs: Iterable[Path], inputs: Iterable[Path]) -> bool:
+    """True when every output exists and none is older than any input."""
+    outputs, inputs = list(outputs), list(inputs)
+    if not all(p.exists() for p in outputs):
+        return False
+    oldest_output = min(p.stat().st_mtime_ns for p in outputs)
+    return all(p.exists() and p.stat().st_mtime_ns <= oldest_output for p in inputs)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot store {type(value).__name__} in JSON")

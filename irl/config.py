@@ -1,0 +1,250 @@
+"""Experiment configuration: one TOML file, a section per stage, every value checked on load."""
+
+import dataclasses
+import tomllib
+import typing
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from features import FEATURE_MAPS
+from irl.errors import UserError
+from irl.loop import METHODS
+
+SUPPORTED_ENVS = ("PandaReach-v3", "PandaReachDense-v3")
+RL_ALGOS = ("td3", "ddpg")
+HER_STRATEGIES = ("future", "final", "episode")
+NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
+
+
+def _spec(default: Any, allowed: str, check: Callable[[Any], bool], doc: str) -> Any:
+    """A config field: its default, a description of what is allowed, the check, and its meaning."""
+    meta = {"allowed": allowed, "check": check, "doc": doc}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _positive_int(default: int, doc: str) -> Any:
+    return _spec(default, "an integer >= 1", lambda v: v >= 1, doc)
+
+
+def _open_unit(default: float, doc: str) -> Any:
+    return _spec(default, "a number in (0, 1)", lambda v: 0 < v < 1, doc)
+
+
+def _positive(default: float, doc: str) -> Any:
+    return _spec(default, "a number > 0", lambda v: v > 0, doc)
+
+
+def _choice(default: str, choices: tuple[str, ...], doc: str) -> Any:
+    return _spec(default, "one of " + ", ".join(choices), lambda v: v in choices, doc)
+
+
+@dataclass
+class RunConfig:
+    """[run]: what every stage shares."""
+
+    seed: int = _spec(0, "an integer >= 0", lambda v: v >= 0, "root seed of every random stream")
+    env_id: str = _choice("PandaReach-v3", SUPPORTED_ENVS, "panda-gym task")
+    horizon: int = _positive_int(50, "fixed episode length T; success never ends an episode")
+
+
+@dataclass
+class AgentConfig:
+    """Hyperparameters of an SB3 off-policy learner with HER (shared by expert and apprentice)."""
+
+    algo: str = _choice("td3", RL_ALGOS, "SB3 algorithm")
+    timesteps: int = _positive_int(5000, "env steps of training")
+    learning_rate: float = _positive(1e-3, "Adam learning rate")
+    batch_size: int = _positive_int(256, "minibatch size")
+    tau: float = _open_unit(0.05, "target-network Polyak coefficient")
+    net_arch: list[int] = _spec(
+        [64, 64], "a non-empty list of integers >= 1", lambda v: bool(v) and min(v) >= 1, "hidden layers"
+    )
+    buffer_size: int = _positive_int(100_000, "replay buffer capacity")
+    learning_starts: int = _positive_int(200, "env steps collected before the first update")
+    her_strategy: str = _choice("future", HER_STRATEGIES, "HER goal-selection strategy")
+    her_k: int = _positive_int(4, "relabelled goals per real transition")
+    noise: str = _choice("gaussian", NOISE_TYPES, "exploration noise process")
+    noise_sigma: float = _spec(0.1, "a number >= 0", lambda v: v >= 0, "exploration noise scale")
+
+
+@dataclass
+class ExpertConfig(AgentConfig):
+    """[expert]: the demonstrator. ``algo = "scripted"`` is a proportional controller, no training."""
+
+    algo: str = _choice("td3", (*RL_ALGOS, "scripted"), "SB3 algorithm, or the scripted controller")
+    timesteps: int = _positive_int(6000, "env steps of training")
+    gamma: float = _open_unit(0.95, "the expert's own discount for its true-reward training")
+    eval_episodes: int = _positive_int(200, "deterministic evaluation episodes")
+    scripted_gain: float = _positive(1.0, "gain of the scripted controller, in actions per 5 cm")
+
+
+@dataclass
+class DemosConfig:
+    """[demos]: the demonstrations m."""
+
+    episodes: int = _positive_int(100, "expert episodes stored as demonstrations")
+
+
+@dataclass
+class FeaturesConfig:
+    """[features]: phi and the one discount used for every mu and for the apprentice's objective."""
+
+    map: str = _choice("reach_rbf", tuple(FEATURE_MAPS), "feature map phi")
+    gamma: float = _open_unit(0.95, "discount of feature expectations and apprentice training")
+
+
+@dataclass
+class IrlConfig:
+    """[irl]: the apprenticeship-learning loop."""
+
+    methods: list[str] = _spec(
+        list(METHODS),
+        "a non-empty list of " + ", ".join(METHODS),
+        lambda v: bool(v) and all(m in METHODS for m in v) and len(set(v)) == len(v),
+        "IRL methods the pipeline runs",
+    )
+    epsilon: float = _positive(0.02, "stop when the margin t <= epsilon")
+    max_iterations: int = _positive_int(5, "at most this many apprentices per method")
+    mu_episodes: int = _positive_int(100, "rollouts per apprentice to estimate its mu")
+
+
+@dataclass
+class ApprenticeConfig(AgentConfig):
+    """[apprentice]: the RL step inside the loop; its discount is [features].gamma."""
+
+
+@dataclass
+class EvaluateConfig:
+    """[evaluate]: scoring on the true task."""
+
+    episodes: int = _positive_int(200, "deterministic episodes per policy")
+
+
+@dataclass
+class ReportConfig:
+    """[report]: figures."""
+
+    path_episodes: int = _positive_int(4, "episodes drawn in the end-effector path figure")
+
+
+@dataclass
+class Config:
+    run: RunConfig = field(default_factory=RunConfig)
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+    demos: DemosConfig = field(default_factory=DemosConfig)
+    features: FeaturesConfig = field(default_factory=FeaturesConfig)
+    irl: IrlConfig = field(default_factory=IrlConfig)
+    apprentice: ApprenticeConfig = field(default_factory=ApprenticeConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    report: ReportConfig = field(default_factory=ReportConfig)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        return dataclasses.asdict(self)
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(self.to_dict())
+
+
+def _type_ok(value: Any, annotation: Any) -> bool:
+    if annotation is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if annotation is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    origin = typing.get_origin(annotation)
+    if origin is list:
+        (item,) = typing.get_args(annotation)
+        return isinstance(value, list) and all(_type_ok(v, item) for v in value)
+    return isinstance(value, annotation)
+
+
+def _type_name(annotation: Any) -> str:
+    return getattr(annotation, "__name__", str(annotation)) if typing.get_origin(annotation) is None else str(
+        annotation
+    )
+
+
+def _build_section(name: str, cls: type, raw: Any, source: str) -> Any:
+    if not isinstance(raw, dict):
+        raise UserError(f"{source}: [{name}] must be a table of keys, got {raw!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    values = {}
+    for key, value in raw.items():
+        if key not in fields:
+            raise UserError(
+                f"{source}: unknown key {name}.{key}; allowed keys of [{name}]: {', '.join(fields)}"
+            )
+        meta = fields[key].metadata
+        if not _type_ok(value, hints[key]):
+            raise UserError(
+                f"{source}: {name}.{key} = {value!r} has the wrong type; expected {meta['allowed']}"
+            )
+        if hints[key] is float:
+            value = float(value)
+        if not meta["check"](value):
+            raise UserError(f"{source}: {name}.{key} = {value!r} is invalid; expected {meta['allowed']}")
+        values[key] = value
+    return cls(**values)
+
+
+def config_from_dict(raw: dict[str, Any], source: str) -> Config:
+    """Validate a parsed TOML document; every problem raises :class:`UserError` naming key and value."""
+    sections = {f.name: f for f in dataclasses.fields(Config)}
+    built = {}
+    for name, value in raw.items():
+        if name not in sections:
+            raise UserError(f"{source}: unknown section [{name}]; allowed sections: {', '.join(sections)}")
+        built[name] = _build_section(name, typing.get_type_hints(Config)[name], value, source)
+    return Config(**built)
+
+
+def load_config(path: Path, overrides: list[str] = ()) -> Config:  # type: ignore[assignment]
+    """Read, override (``section.key=value``, the value in TOML syntax or a bare word) and validate."""
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"config file {path} does not exist; pass an existing --config file") from None
+    except IsADirectoryError:
+        raise UserError(f"config path {path} is a directory; pass a TOML file to --config") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise UserError(f"config file {path} is not valid TOML: {exc}") from None
+    for override in overrides:
+        apply_override(raw, override)
+    return config_from_dict(raw, str(path))
+
+
+def apply_override(raw: dict[str, Any], override: str) -> None:
+    """Set ``section.key=value`` in a parsed document, parsing value as TOML (or a bare string)."""
+    target, sep, text = override.partition("=")
+    section, dot, key = target.strip().partition(".")
+    if not sep or not dot or not section or not key:
+        raise UserError(f"override {override!r} must look like section.key=value, e.g. expert.algo=ddpg")
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()
+    raw.setdefault(section, {})[key.strip()] = value
+
+
+def section_toml(config: Config, *names: str) -> str:
+    """The TOML text of the named sections, used as a stage's parameter file."""
+    full = config.to_dict()
+    return tomli_w.dumps({name: full[name] for name in names})
+
+
+def describe_keys() -> str:
+    """Every section and key with its default, allowed values and meaning (for the README and --help)."""
+    lines = []
+    for section in dataclasses.fields(Config):
+        cls = typing.get_type_hints(Config)[section.name]
+        lines.append(cls.__doc__.splitlines()[0])
+        for f in dataclasses.fields(cls):
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            lines.append(f"  {f.name} = {default!r}: {f.metadata['doc']} ({f.metadata['allowed']})")
+    return "\n".join(lines)

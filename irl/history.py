@@ -1,0 +1,81 @@
+"""Iteration folders and ``history.json`` of an IRL run: writing them and reading them back checked."""
+
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from irl.artifacts import read_json, write_json
+from irl.errors import UserError
+from irl.loop import Iteration
+
+ITERATION_DIR = re.compile(r"iter_(\d{3})")
+
+
+def iteration_to_json(iteration: Iteration) -> dict[str, Any]:
+    return {
+        "index": iteration.index,
+        "w": None if iteration.w is None else iteration.w.tolist(),
+        "t": iteration.t,
+        "mu": iteration.mu.tolist(),
+        "mu_stderr": iteration.mu_stderr.tolist(),
+        "metrics": iteration.metrics,
+    }
+
+
+def commit_iteration(staging: Path, final: Path, iteration: Iteration) -> None:
+    """Write the iteration's JSON into ``staging`` (which may already hold its model) and rename it."""
+    record = iteration_to_json(iteration)
+    write_json(staging / "w.json", {"w": record["w"], "t": record["t"]})
+    write_json(staging / "mu.json", {"mu": record["mu"], "mu_stderr": record["mu_stderr"]})
+    write_json(staging / "metrics.json", record["metrics"])
+    os.replace(staging, final)
+
+
+def load_iterations(method_dir: Path, k: int) -> list[Iteration]:
+    """Finished iterations 0, 1, ... of an interrupted run; stops at the first gap."""
+    found = sorted(int(m.group(1)) for p in method_dir.glob("iter_*") if (m := ITERATION_DIR.fullmatch(p.name)))
+    iterations = []
+    for index in found:
+        if index != len(iterations):
+            break
+        iterations.append(_load_iteration(method_dir / f"iter_{index:03d}", index, k))
+    return iterations
+
+
+def _vector(value: Any, k: int, where: str) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64) if isinstance(value, list) else np.zeros(0)
+    if array.shape != (k,) or not np.all(np.isfinite(array)):
+        raise UserError(f"{where} must hold {k} finite numbers; delete that folder or rerun with --force")
+    return array
+
+
+def _load_iteration(folder: Path, index: int, k: int) -> Iteration:
+    try:
+        w_json = read_json(folder / "w.json", "iteration weights", "learn")
+        mu_json = read_json(folder / "mu.json", "iteration feature expectations", "learn")
+        metrics = read_json(folder / "metrics.json", "iteration metrics", "learn")
+        w = None if index == 0 else _vector(w_json.get("w"), k, f"{folder / 'w.json'}: w")
+        t = None if index == 0 else float(w_json["t"])
+        mu = _vector(mu_json.get("mu"), k, f"{folder / 'mu.json'}: mu")
+        stderr = _vector(mu_json.get("mu_stderr"), k, f"{folder / 'mu.json'}: mu_stderr")
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise UserError(f"iteration folder {folder} is malformed ({exc}); rerun `irl learn --force`") from None
+    return Iteration(index=index, w=w, t=t, mu=mu, mu_stderr=stderr, metrics=metrics)
+
+
+def load_history(path: Path, method: str) -> dict[str, Any]:
+    """Read ``history.json`` and check it belongs to ``method`` with iterations in order."""
+    history = read_json(path, "IRL history", f"learn --method {method}")
+    try:
+        if history["method"] != method:
+            raise UserError(f"{path} is the history of {history['method']!r}, expected {method!r}; rerun learn")
+        indices = [it["index"] for it in history["iterations"]]
+        if indices != list(range(len(indices))):
+            raise UserError(f"{path}: iterations are not numbered 0, 1, 2, ...; rerun `irl learn --force`")
+        history["mixture"]["lambda"], history["mixture"]["indices"]  # noqa: B018
+    except (KeyError, TypeError) as exc:
+        raise UserError(f"{path} lacks {exc} or is malformed; rerun `irl learn --method {method} --force`") from None
+    return history

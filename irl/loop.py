@@ -1,0 +1,109 @@
+"""The apprenticeship-learning loop of Abbeel & Ng (2004), over abstract training and estimation steps.
+
+The loop knows nothing of simulators or SB3: it is handed two callables, so tests run it on a tabular
+MDP and the CLI runs it on the Panda arm.
+"""
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from irl.max_margin import max_margin_weights
+from irl.projection import projection_weights
+
+Method = Literal["max-margin", "projection"]
+METHODS: tuple[Method, ...] = ("max-margin", "projection")
+
+WEIGHT_RULES: dict[str, Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, float]]] = {
+    "max-margin": max_margin_weights,
+    "projection": projection_weights,
+}
+
+
+@dataclass(frozen=True)
+class Iteration:
+    """Policy pi^(i) of the loop.
+
+    Attributes:
+        index: i; 0 is the uniformly random policy, i >= 1 the apprentices.
+        w: shape (k,), the weights w^(i) pi^(i) was trained on; None for i = 0.
+        t: the margin t^(i) computed when w^(i) was chosen; None for i = 0.
+        mu: shape (k,), the estimated feature expectations of pi^(i).
+        mu_stderr: shape (k,), their standard errors.
+        metrics: what the training step reported (env steps, wall seconds, ...).
+    """
+
+    index: int
+    w: np.ndarray | None
+    t: float | None
+    mu: np.ndarray
+    mu_stderr: np.ndarray
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """The finished loop: every policy, the final margin and why it stopped."""
+
+    iterations: tuple[Iteration, ...]
+    final_w: np.ndarray
+    final_t: float
+    stop_reason: Literal["converged", "max_iterations"]
+
+
+# train(i, w) -> metrics: trains apprentice i on r = w.phi and keeps it where estimate can find it.
+TrainApprentice = Callable[[int, np.ndarray], dict[str, Any]]
+# estimate(i) -> (mu, stderr) of policy i from fresh rollouts; i = 0 is the random policy.
+EstimateMu = Callable[[int], tuple[np.ndarray, np.ndarray]]
+
+
+def run_irl(
+    *,
+    method: Method,
+    mu_expert: np.ndarray,
+    train_apprentice: TrainApprentice,
+    estimate_mu: EstimateMu,
+    epsilon: float,
+    max_iterations: int,
+    done: Sequence[Iteration] = (),
+    on_iteration: Callable[[Iteration], None] = lambda _: None,
+) -> LoopResult:
+    """Alternate weight selection and apprentice training until t <= epsilon or the budget is spent.
+
+    Args:
+        method: "max-margin" or "projection".
+        mu_expert: mu_E, shape (k,).
+        train_apprentice: see :data:`TrainApprentice`.
+        estimate_mu: see :data:`EstimateMu`.
+        epsilon: stop once the margin t^(i) <= epsilon.
+        max_iterations: at most this many apprentices are trained.
+        done: iterations finished by an earlier, interrupted run (0, 1, ... in order); they are reused.
+        on_iteration: called with each new iteration as soon as it is finished, to persist it.
+    """
+    if method not in WEIGHT_RULES:
+        raise ValueError(f"unknown IRL method {method!r}; choose one of {', '.join(METHODS)}")
+    iterations = list(done)
+    if [it.index for it in iterations] != list(range(len(iterations))):
+        raise ValueError("finished iterations must be numbered 0, 1, 2, ... without gaps")
+    if not iterations:
+        mu, stderr = estimate_mu(0)
+        iterations.append(Iteration(index=0, w=None, t=None, mu=mu, mu_stderr=stderr))
+        on_iteration(iterations[0])
+
+    weights_of = WEIGHT_RULES[method]
+    while True:
+        w, t = weights_of(mu_expert, np.stack([it.mu for it in iterations]))
+        if t <= epsilon:
+            return LoopResult(tuple(iterations), w, t, "converged")
+        if len(iterations) > max_iterations:
+            return LoopResult(tuple(iterations), w, t, "max_iterations")
+        if not np.all(np.isfinite(w)):
+            raise ValueError(f"{method} produced non-finite reward weights {w}")
+        index = len(iterations)
+        metrics = train_apprentice(index, w)
+        mu, stderr = estimate_mu(index)
+        iteration = Iteration(index=index, w=w, t=t, mu=mu, mu_stderr=stderr, metrics=metrics)
+        iterations.append(iteration)
+        on_iteration(iteration)

@@ -1,0 +1,87 @@
+"""The layout of ``runs/<name>/`` and the per-stage parameter files that drive skipping."""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from irl.artifacts import write_if_changed
+from irl.config import Config, load_config, section_toml
+from irl.errors import UserError
+
+#: config sections each stage reads; a change in one of them makes the stage (and what follows) stale.
+STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
+    "expert": ("run", "expert"),
+    "demos": ("run", "demos"),
+    "features": ("run", "features"),
+    "learn": ("run", "features", "irl", "apprentice"),
+    "evaluate": ("run", "evaluate"),
+    "report": ("report",),
+}
+
+
+@dataclass(frozen=True)
+class RunPaths:
+    root: Path
+
+    @property
+    def config(self) -> Path:
+        return self.root / "config.toml"
+
+    def params(self, stage: str) -> Path:
+        return self.root / "params" / f"{stage}.toml"
+
+    @property
+    def expert_model(self) -> Path:
+        return self.root / "expert" / "model.zip"
+
+    @property
+    def expert_metrics(self) -> Path:
+        return self.root / "expert" / "metrics.json"
+
+    @property
+    def demos(self) -> Path:
+        return self.root / "demos.npz"
+
+    @property
+    def expert_features(self) -> Path:
+        return self.root / "expert_features.json"
+
+    def method_dir(self, method: str) -> Path:
+        return self.root / "irl" / method
+
+    def history(self, method: str) -> Path:
+        return self.method_dir(method) / "history.json"
+
+    def iteration_dir(self, method: str, index: int) -> Path:
+        return self.method_dir(method) / f"iter_{index:03d}"
+
+    @property
+    def evaluation(self) -> Path:
+        return self.root / "evaluation.json"
+
+    @property
+    def evaluation_paths(self) -> Path:
+        return self.root / "evaluation_paths.npz"
+
+    @property
+    def report_dir(self) -> Path:
+        return self.root / "report"
+
+
+def prepare_run(run_dir: Path, config_path: Path | None, overrides: list[str]) -> tuple[Config, RunPaths]:
+    """Resolve the run's config and record it: ``config.toml`` plus one parameter file per stage.
+
+    Files are rewritten only when their content changes, so their mtimes say when a stage's inputs
+    last changed. Without ``config_path`` the run's stored ``config.toml`` is used.
+    """
+    paths = RunPaths(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise UserError(f"run directory {run_dir} is a file; choose another --run-dir")
+    if config_path is None:
+        if not paths.config.is_file():
+            raise UserError(f"{run_dir} has no config.toml yet; pass --config CONFIG to start this run")
+        config_path = paths.config
+    config = load_config(config_path, overrides)
+    write_if_changed(paths.config, config.to_toml())
+    for stage, sections in STAGE_SECTIONS.items():
+        write_if_changed(paths.params(stage), section_toml(config, *sections))
+    return config, paths

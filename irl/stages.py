@@ -1,0 +1,296 @@
+"""The composition root: each pipeline stage wired from config, run folder, SB3 and the IRL maths.
+
+Heavy imports (torch, SB3, pybullet) happen inside the stages, so ``irl report`` and config errors
+answer quickly.
+"""
+
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from features import estimate_feature_expectations, get_feature_map
+from irl.artifacts import is_up_to_date, make_staging_dir, read_json, remove_leftovers, write_json
+from irl.config import AgentConfig, Config
+from irl.errors import UserError
+from irl.evaluation import summarise_true_task
+from irl.history import commit_iteration, load_iterations
+from irl.loop import Iteration, run_irl
+from irl.mixture import mixture_weights
+from irl.rundir import RunPaths
+
+Log = Callable[[str], None]
+
+
+def _skip(stage: str, outputs: list[Path], inputs: list[Path], force: bool, log: Log) -> bool:
+    if not force and is_up_to_date(outputs, inputs):
+        log(f"{stage}: up to date ({outputs[0]}); use --force to rerun")
+        return True
+    return False
+
+
+def _require(path: Path, stage: str) -> None:
+    if not path.exists():
+        raise UserError(f"{path} does not exist; run `irl {stage}` first")
+
+
+def _agent_settings(section: AgentConfig, gamma: float) -> Any:
+    from experts.training import AgentSettings
+
+    return AgentSettings(
+        algo=section.algo,
+        timesteps=section.timesteps,
+        learning_rate=section.learning_rate,
+        batch_size=section.batch_size,
+        tau=section.tau,
+        gamma=gamma,
+        net_arch=tuple(section.net_arch),
+        buffer_size=section.buffer_size,
+        learning_starts=section.learning_starts,
+        her_strategy=section.her_strategy,
+        her_k=section.her_k,
+        noise=section.noise,
+        noise_sigma=section.noise_sigma,
+    )
+
+
+def expert_policy(config: Config, paths: RunPaths) -> Any:
+    """The expert as a batched policy: the scripted controller or the trained SB3 model."""
+    from experts.policies import SB3Policy, ScriptedReacher
+
+    metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
+    if metrics.get("algo") == "scripted":
+        return ScriptedReacher(config.expert.scripted_gain)
+    return SB3Policy.load(paths.expert_model)
+
+
+def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+    """Train (or script) the expert and score it on the true task."""
+    from experts.policies import SB3Policy, ScriptedReacher
+    from experts.rollouts import RolloutRunner
+    from experts.seeding import Stream, episode_seeds
+    from experts.training import save_model, train
+
+    cfg, run = config.expert, config.run
+    outputs = [paths.expert_metrics] + ([] if cfg.algo == "scripted" else [paths.expert_model])
+    if _skip("expert", outputs, [paths.params("expert")], force, log):
+        return
+    start = time.perf_counter()
+    if cfg.algo == "scripted":
+        policy, train_metrics = ScriptedReacher(cfg.scripted_gain), {"algo": "scripted", "timesteps": 0}
+        paths.expert_model.unlink(missing_ok=True)
+    else:
+        log(f"expert: training {cfg.algo.upper()} + HER for {cfg.timesteps} env steps")
+        model, train_metrics = train(
+            _agent_settings(cfg, cfg.gamma), run.env_id, run.horizon, run.seed, Stream.EXPERT_TRAIN
+        )
+        save_model(model, paths.expert_model)
+        policy = SB3Policy(model)
+    runner = RolloutRunner(run.env_id, run.horizon)
+    episodes = runner.run(policy, episode_seeds(Stream.EXPERT_EVAL, run.seed, cfg.eval_episodes))
+    runner.close()
+    summary = summarise_true_task(episodes.final_success, episodes.returns)
+    metrics = {
+        **train_metrics,
+        "wall_s": round(time.perf_counter() - start, 3),
+        **{k: v for k, v in summary.items() if k != "episodes"},
+        "eval_episodes": summary["episodes"],
+        "seed": run.seed,
+        "env_id": run.env_id,
+        "horizon": run.horizon,
+    }
+    write_json(paths.expert_metrics, metrics)
+    log(
+        f"expert: {metrics['algo']} success {metrics['success_rate']:.3f} "
+        f"(95% CI {summary['success_ci95'][0]:.3f}-{summary['success_ci95'][1]:.3f}) over "
+        f"{summary['episodes']} episodes, mean return {metrics['mean_return']:.2f}, {metrics['wall_s']:.0f} s"
+    )
+
+
+def run_demos(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+    """Roll the expert out for [demos].episodes episodes into ``demos.npz``."""
+    from experts.demos import save_demos
+    from experts.rollouts import RolloutRunner
+    from experts.seeding import Stream, episode_seeds
+
+    _require(paths.expert_metrics, "expert")
+    if _skip("demos", [paths.demos], [paths.params("demos"), paths.expert_metrics], force, log):
+        return
+    run = config.run
+    runner = RolloutRunner(run.env_id, run.horizon)
+    episodes = runner.run(expert_policy(config, paths), episode_seeds(Stream.DEMOS, run.seed, config.demos.episodes))
+    runner.close()
+    save_demos(paths.demos, episodes, env_id=run.env_id, seed=run.seed)
+    log(f"demos: {len(episodes)} episodes of {episodes.horizon} steps -> {paths.demos}")
+
+
+def features_of(episodes: Any, feature_map: Any) -> np.ndarray:
+    """phi of the states reached after each action, shape (E, T, k)."""
+    return feature_map(episodes.achieved_goal[:, 1:], episodes.desired_goal[:, 1:])
+
+
+def run_features(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+    """mu_E from the demonstrations into ``expert_features.json``."""
+    from experts.demos import load_demos
+
+    _require(paths.demos, "demos")
+    if _skip("features", [paths.expert_features], [paths.params("features"), paths.demos], force, log):
+        return
+    feature_map = get_feature_map(config.features.map)
+    episodes = load_demos(paths.demos, env_id=config.run.env_id, horizon=config.run.horizon)
+    estimate = estimate_feature_expectations(features_of(episodes, feature_map), config.features.gamma)
+    write_json(
+        paths.expert_features,
+        {
+            "mu": estimate.mu.tolist(),
+            "stderr": estimate.stderr.tolist(),
+            "noise_floor": estimate.noise_floor,
+            "gamma": config.features.gamma,
+            "horizon": config.run.horizon,
+            "episodes": estimate.episodes,
+            "feature_map": feature_map.name,
+            "components": list(feature_map.component_names),
+        },
+    )
+    log(f"features: mu_E = {np.round(estimate.mu, 4).tolist()} (noise floor {estimate.noise_floor:.4f})")
+
+
+def load_expert_features(config: Config, paths: RunPaths) -> dict[str, Any]:
+    """``expert_features.json``, checked against the run's feature map, gamma and horizon."""
+    data = read_json(paths.expert_features, "expert feature expectations", "features")
+    fix = "rerun `irl features --force`"
+    expected = {"feature_map": config.features.map, "gamma": config.features.gamma, "horizon": config.run.horizon}
+    for key, value in expected.items():
+        if data.get(key) != value:
+            raise UserError(f"{paths.expert_features} has {key} = {data.get(key)!r} but the config says {value!r}; {fix}")
+    k = get_feature_map(config.features.map).dim
+    for key in ("mu", "stderr"):
+        values = np.asarray(data.get(key, []), dtype=np.float64)
+        if values.shape != (k,) or not np.all(np.isfinite(values)):
+            raise UserError(f"{paths.expert_features}: {key} must hold {k} finite numbers; {fix}")
+    return data
+
+
+def _apprentice_seed(root_seed: int, index: int) -> int:
+    return int(np.random.SeedSequence([root_seed, index]).generate_state(1)[0])
+
+
+def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Log) -> None:
+    """The IRL loop of ``method`` on the Panda arm, resuming from finished iteration folders."""
+    from experts.policies import SB3Policy, UniformRandom
+    from experts.rollouts import RolloutRunner
+    from experts.seeding import Stream, episode_seeds, stream_rng
+    from experts.training import save_model, train
+
+    _require(paths.expert_features, "features")
+    history_path, method_dir = paths.history(method), paths.method_dir(method)
+    if _skip(f"learn {method}", [history_path], [paths.params("learn"), paths.expert_features], force, log):
+        return
+    expert = load_expert_features(config, paths)
+    mu_expert = np.asarray(expert["mu"])
+    feature_map = get_feature_map(config.features.map)
+    run, cfg = config.run, config.irl
+    if force and method_dir.exists():
+        shutil.rmtree(method_dir)
+    history_path.unlink(missing_ok=True)  # stale until this run finishes
+    method_dir.mkdir(parents=True, exist_ok=True)
+    remove_leftovers(method_dir)
+    done = load_iterations(method_dir, feature_map.dim)
+    if done:
+        log(f"learn {method}: resuming after {len(done)} finished iteration(s)")
+
+    runner = RolloutRunner(run.env_id, run.horizon)
+    staging: dict[int, Path] = {}
+    settings = _agent_settings(config.apprentice, config.features.gamma)
+
+    def train_apprentice(index: int, w: np.ndarray) -> dict[str, Any]:
+        w_unit = w / np.linalg.norm(w)  # the optimal policy is invariant to scale; RL is not
+
+        def reward(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+            return feature_map(achieved_goal, desired_goal) @ w_unit
+
+        log(f"learn {method}: iteration {index}: training apprentice on w = {np.round(w_unit, 3).tolist()}")
+        seed = _apprentice_seed(run.seed, index)
+        model, metrics = train(settings, run.env_id, run.horizon, seed, Stream.APPRENTICE_TRAIN, reward_fn=reward)
+        folder = make_staging_dir(paths.iteration_dir(method, index))
+        save_model(model, folder / "apprentice.zip")
+        staging[index] = folder
+        return {**metrics, "seed": seed, "reward_w": w_unit.tolist()}
+
+    def estimate_mu(index: int) -> tuple[np.ndarray, np.ndarray]:
+        if index == 0:
+            policy: Any = UniformRandom(stream_rng(Stream.MU_ROLLOUTS, run.seed, salt=10**6))
+        else:
+            policy = SB3Policy.load(staging[index] / "apprentice.zip")
+        episodes = runner.run(policy, episode_seeds(Stream.MU_ROLLOUTS, run.seed, cfg.mu_episodes, salt=index))
+        estimate = estimate_feature_expectations(features_of(episodes, feature_map), config.features.gamma)
+        return estimate.mu, estimate.stderr
+
+    def on_iteration(iteration: Iteration) -> None:
+        folder = staging.pop(iteration.index, None) or make_staging_dir(paths.iteration_dir(method, iteration.index))
+        commit_iteration(folder, paths.iteration_dir(method, iteration.index), iteration)
+        distance = np.linalg.norm(mu_expert - iteration.mu)
+        log(f"learn {method}: iteration {iteration.index} done, ||mu_E - mu|| = {distance:.4f}")
+
+    start = time.perf_counter()
+    result = run_irl(
+        method=method,  # type: ignore[arg-type]
+        mu_expert=mu_expert,
+        train_apprentice=train_apprentice,
+        estimate_mu=estimate_mu,
+        epsilon=cfg.epsilon,
+        max_iterations=cfg.max_iterations,
+        done=done,
+        on_iteration=on_iteration,
+    )
+    runner.close()
+    write_json(history_path, _history_record(method, config, expert, result, time.perf_counter() - start))
+    log(f"learn {method}: {result.stop_reason} with t = {result.final_t:.4f} -> {history_path}")
+
+
+def _history_record(method: str, config: Config, expert: dict[str, Any], result: Any, wall: float) -> dict:
+    mu_expert = np.asarray(expert["mu"])
+    apprentices = [it for it in result.iterations if it.index >= 1]
+    candidates = apprentices or list(result.iterations)
+    lam = mixture_weights(mu_expert, np.stack([it.mu for it in candidates]))
+    mu_mix = lam @ np.stack([it.mu for it in candidates])
+    noise_floor = float(expert["noise_floor"])
+    return {
+        "method": method,
+        "feature_map": expert["feature_map"],
+        "components": expert["components"],
+        "gamma": config.features.gamma,
+        "horizon": config.run.horizon,
+        "epsilon": config.irl.epsilon,
+        "mu_expert": expert["mu"],
+        "mu_expert_stderr": expert["stderr"],
+        "noise_floor": noise_floor,
+        "iterations": [
+            {
+                "index": it.index,
+                "w": None if it.w is None else it.w.tolist(),
+                "t": it.t,
+                "mu": it.mu.tolist(),
+                "mu_stderr": it.mu_stderr.tolist(),
+                "distance_to_expert": float(np.linalg.norm(mu_expert - it.mu)),
+                "metrics": it.metrics,
+            }
+            for it in result.iterations
+        ],
+        "final_t": result.final_t,
+        "final_w": result.final_w.tolist(),
+        "stop_reason": result.stop_reason,
+        "final_t_below_noise_floor": bool(result.final_t <= noise_floor),
+        "mixture": {
+            "indices": [it.index for it in candidates],
+            "lambda": lam.tolist(),
+            "mu": mu_mix.tolist(),
+            "distance_to_expert": float(np.linalg.norm(mu_expert - mu_mix)),
+            "relative_distance": float(np.linalg.norm(mu_expert - mu_mix) / np.linalg.norm(mu_expert)),
+        },
+        "apprentice_env_steps": int(sum(it.metrics.get("timesteps", 0) for it in apprentices)),
+        "wall_s": round(wall, 3),
+    }

@@ -1,0 +1,55 @@
+import pytest
+
+from irl.config import Config, apply_override, load_config
+from irl.errors import UserError
+from tests.conftest import CONFIGS
+
+
+@pytest.mark.parametrize("name", ["reach.toml", "smoke.toml"])
+def test_shipped_configs_are_valid(name):
+    config = load_config(CONFIGS / name)
+    assert config.run.horizon == 50 and config.run.env_id == "PandaReach-v3"
+
+
+def test_defaults_round_trip_through_toml(write_config):
+    config = Config()
+    assert load_config(write_config(config.to_toml())) == config
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[expert]\nalgo = 'ppo'", "expert.algo = 'ppo' is invalid; expected one of td3, ddpg, scripted"),
+        ("[run]\nenv_id = 'CartPole-v1'", "run.env_id = 'CartPole-v1' is invalid"),
+        ("[expert]\ntimesteps = 0", "expert.timesteps = 0 is invalid; expected an integer >= 1"),
+        ("[demos]\nepisodes = -5", "demos.episodes = -5 is invalid"),
+        ("[features]\ngamma = 1.0", "features.gamma = 1.0 is invalid; expected a number in (0, 1)"),
+        ("[irl]\nepsilon = 0", "irl.epsilon = 0.0 is invalid"),
+        ("[irl]\nmethods = ['maxent']", "irl.methods = ['maxent'] is invalid"),
+        ("[features]\nmap = 'xyz'", "features.map = 'xyz' is invalid; expected one of reach_rbf"),
+        ("[expert]\ntimesteps = 'lots'", "expert.timesteps = 'lots' has the wrong type"),
+        ("[expert]\ntimesteps = 1.5", "has the wrong type"),
+        ("[expert]\nlearning_starts = true", "has the wrong type"),
+        ("[expert]\nspeed = 3", "unknown key expert.speed"),
+        ("[training]\nx = 1", "unknown section [training]"),
+        ("run = 3", "[run] must be a table"),
+        ("[run\nseed = 1", "is not valid TOML"),
+    ],
+)
+def test_bad_values_name_key_value_and_what_is_allowed(write_config, text, message):
+    with pytest.raises(UserError) as info:
+        load_config(write_config(text))
+    assert message in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_missing_config_file(tmp_path):
+    with pytest.raises(UserError, match="does not exist"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_overrides_parse_toml_or_bare_words(write_config):
+    config = load_config(write_config(""), ["expert.algo=ddpg", "demos.episodes=7", "irl.methods=['projection']"])
+    assert (config.expert.algo, config.demos.episodes, config.irl.methods) == ("ddpg", 7, ["projection"])
+    with pytest.raises(UserError, match="section.key=value"):
+        apply_override({}, "episodes=3")

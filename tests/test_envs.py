@@ -1,0 +1,68 @@
+import numpy as np
+import pytest
+
+from experts.envs import TRUE_REWARD, make_env
+from experts.policies import ScriptedReacher
+from experts.rollouts import RolloutRunner
+from experts.seeding import Stream, episode_seeds, stream_of
+from irl.errors import UserError
+
+
+def _goals(env, resets, seed=None):
+    goals = [env.reset(seed=seed)[0]["desired_goal"]]
+    goals += [env.reset()[0]["desired_goal"] for _ in range(resets - 1)]
+    return np.array(goals)
+
+
+def test_reaching_the_goal_never_ends_the_episode():
+    env = make_env("PandaReach-v3", horizon=50, stream=Stream.EVALUATION, seed=0)
+    obs, _ = env.reset(seed=3)
+    policy = ScriptedReacher()
+    flags, successes = [], []
+    for _ in range(50):
+        action = policy({k: v[None] for k, v in obs.items()})[0]
+        obs, reward, terminated, truncated, info = env.step(action)
+        flags.append((terminated, truncated))
+        successes.append(info["is_success"])
+        assert reward == info[TRUE_REWARD]
+    assert any(successes[:10]), "the scripted expert should reach the goal early"
+    assert flags[:-1] == [(False, False)] * 49 and flags[-1] == (False, True)
+    env.close()
+
+
+def test_same_seed_same_goals_on_every_reset_and_other_seeds_differ():
+    def goals(seed):
+        env = make_env("PandaReach-v3", horizon=50, stream=Stream.APPRENTICE_TRAIN, seed=seed)
+        out = _goals(env, 5)
+        env.close()
+        return out
+
+    a, b, c = goals(1), goals(1), goals(2)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+    assert len({tuple(g) for g in a}) == 5  # every reset draws a new goal
+
+
+def test_episode_seeds_are_reproducible_and_streams_disjoint():
+    demos = episode_seeds(Stream.DEMOS, 0, 100)
+    np.testing.assert_array_equal(demos, episode_seeds(Stream.DEMOS, 0, 100))
+    evaluation = episode_seeds(Stream.EVALUATION, 0, 100)
+    assert {stream_of(s) for s in demos} == {Stream.DEMOS}
+    assert {stream_of(s) for s in evaluation} == {Stream.EVALUATION}
+    assert not set(demos) & set(evaluation)
+
+
+def test_rollouts_have_fixed_shapes_and_reproduce():
+    runner = RolloutRunner("PandaReach-v3", horizon=20, n_envs=3)
+    seeds = episode_seeds(Stream.DEMOS, 0, 5)
+    a, b = runner.run(ScriptedReacher(), seeds), runner.run(ScriptedReacher(), seeds)
+    runner.close()
+    assert a.achieved_goal.shape == (5, 21, 3) and a.action.shape == (5, 20, 3) and a.success.shape == (5, 20)
+    np.testing.assert_array_equal(a.desired_goal, b.desired_goal)
+    np.testing.assert_allclose(a.achieved_goal, b.achieved_goal)
+    assert a.final_success.all()
+
+
+def test_unknown_env_id_is_a_user_error():
+    with pytest.raises(UserError, match="unknown env id"):
+        make_env("PandaFly-v9", horizon=50, stream=Stream.EVALUATION, seed=0)

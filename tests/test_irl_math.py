@@ -1,0 +1,100 @@
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from irl import SolverError, max_margin_weights, mixture_weights, projection_weights
+from irl.projection import projected_mu_bar
+from irl.solver import solve
+
+
+def test_max_margin_single_point_is_the_direction_to_the_expert():
+    w, t = max_margin_weights(np.array([1.0, 1.0]), np.array([[0.0, 0.0]]))
+    assert t == pytest.approx(np.sqrt(2), abs=1e-6)
+    np.testing.assert_allclose(w, [1 / np.sqrt(2)] * 2, atol=1e-6)
+
+
+def test_max_margin_two_points_known_distance_to_segment():
+    # mu_E = (1, 1); hull = segment from (1, 0) to (0, 1); nearest point (0.5, 0.5).
+    mus = np.array([[1.0, 0.0], [0.0, 1.0]])
+    w, t = max_margin_weights(np.array([1.0, 1.0]), mus)
+    assert t == pytest.approx(np.sqrt(0.5), abs=1e-6)
+    np.testing.assert_allclose(w, [1 / np.sqrt(2)] * 2, atol=1e-5)
+    lam = mixture_weights(np.array([1.0, 1.0]), mus)
+    np.testing.assert_allclose(lam, [0.5, 0.5], atol=1e-6)
+
+
+def test_mixture_nearest_vertex():
+    # mu_E = (2, 0): nearest hull point of the triangle is the vertex (1, 0).
+    mus = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
+    lam = mixture_weights(np.array([2.0, 0.0]), mus)
+    np.testing.assert_allclose(lam, [1.0, 0.0, 0.0], atol=1e-6)
+
+
+def test_max_margin_is_zero_inside_the_hull():
+    mus = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    _, t = max_margin_weights(np.array([0.2, 0.2]), mus)
+    assert t == pytest.approx(0.0, abs=1e-6)
+    lam = mixture_weights(np.array([0.2, 0.2]), mus)
+    np.testing.assert_allclose(lam @ mus, [0.2, 0.2], atol=1e-6)
+
+
+def test_invariants_on_random_problems():
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        k = int(rng.integers(2, 6))
+        mus = rng.uniform(0, 0.6, size=(6, k))
+        mu_expert = rng.uniform(0.5, 1.0, size=k)
+        previous = np.inf
+        for n in range(1, 7):
+            w, t = max_margin_weights(mu_expert, mus[:n])
+            lam = mixture_weights(mu_expert, mus[:n])
+            assert np.all(lam >= 0) and lam.sum() == pytest.approx(1.0)
+            hull_distance = np.linalg.norm(mu_expert - lam @ mus[:n])
+            if hull_distance > 1e-4:  # mu_E outside the hull: LP duality makes them equal
+                assert t == pytest.approx(hull_distance, rel=1e-4, abs=1e-6)
+            assert np.linalg.norm(w) <= 1 + 1e-6
+            assert t <= previous + 1e-7  # adding policies never increases the margin
+            previous = t
+
+
+def test_projection_first_step_and_recursion_by_hand():
+    mu_expert = np.array([1.0, 1.0])
+    w, t = projection_weights(mu_expert, np.array([[0.0, 0.0]]))
+    np.testing.assert_allclose(w, [1.0, 1.0])
+    assert t == pytest.approx(np.sqrt(2))
+    # mu^(1) = (2, 0): mu_bar moves to the projection of (1, 1) onto the line (0,0)-(2,0), i.e. (1, 0).
+    mus = np.array([[0.0, 0.0], [2.0, 0.0]])
+    np.testing.assert_allclose(projected_mu_bar(mu_expert, mus), [1.0, 0.0])
+    w, t = projection_weights(mu_expert, mus)
+    np.testing.assert_allclose(w, [0.0, 1.0])
+    assert t == pytest.approx(1.0)
+    # mu^(2) = (1, 2): the line from (1, 0) to (1, 2) passes through mu_E, so t = 0.
+    w, t = projection_weights(mu_expert, np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 2.0]]))
+    assert t == pytest.approx(0.0, abs=1e-12)
+
+
+def test_projection_ignores_a_repeated_point():
+    mus = np.array([[0.0, 0.0], [0.0, 0.0]])
+    w, _ = projection_weights(np.array([1.0, 0.0]), mus)
+    np.testing.assert_allclose(w, [1.0, 0.0])
+
+
+@pytest.mark.parametrize("fn", [max_margin_weights, projection_weights, mixture_weights])
+@pytest.mark.parametrize(
+    ("mu_expert", "mus"),
+    [
+        (np.array([1.0, 0.0]), np.zeros((0, 2))),  # no rows
+        (np.array([1.0, 0.0]), np.zeros((2, 3))),  # wrong width
+        (np.array([1.0, np.nan]), np.zeros((2, 2))),  # NaN expert
+        (np.array([1.0, 0.0]), np.array([[0.0, np.inf]])),  # infinite mu
+    ],
+)
+def test_inputs_are_validated(fn, mu_expert, mus):
+    with pytest.raises(ValueError):
+        fn(mu_expert, mus)
+
+
+def test_solver_failure_is_a_clear_error():
+    x = cp.Variable()
+    with pytest.raises(SolverError, match="infeasible"):
+        solve(cp.Problem(cp.Minimize(x), [x >= 1, x <= 0]), "test problem")

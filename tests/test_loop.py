@@ -1,0 +1,125 @@
+"""The IRL loop on a tabular gridworld, where optimal policies and mu are computed exactly."""
+
+import numpy as np
+import pytest
+
+from irl import METHODS, mixture_weights, run_irl
+
+SIZE, GAMMA = 5, 0.9
+MOVES = [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)]
+
+
+def _transitions():
+    n = SIZE * SIZE
+    P = np.zeros((len(MOVES), n, n))
+    for s in range(n):
+        r, c = divmod(s, SIZE)
+        for a, (dr, dc) in enumerate(MOVES):
+            nr, nc = min(max(r + dr, 0), SIZE - 1), min(max(c + dc, 0), SIZE - 1)
+            P[a, s, nr * SIZE + nc] = 1.0
+    return P
+
+
+P = _transitions()
+CELLS = np.arange(SIZE * SIZE)
+# k = 4 features in [0, 1]: at the goal corner, on the top row, on the left column, near the centre.
+PHI = np.stack(
+    [
+        CELLS == SIZE * SIZE - 1,
+        CELLS // SIZE == 0,
+        CELLS % SIZE == 0,
+        (np.abs(CELLS // SIZE - 2) + np.abs(CELLS % SIZE - 2)) <= 1,
+    ],
+    axis=1,
+).astype(float)
+START = np.full(SIZE * SIZE, 1.0 / (SIZE * SIZE))
+
+
+def optimal_policy(w):
+    """Deterministic greedy policy of r(s, a) = w . phi(s') by value iteration, shape (states,)."""
+    reward_next = PHI @ w
+    V = np.zeros(SIZE * SIZE)
+    for _ in range(500):
+        Q = P @ (reward_next + GAMMA * V)  # (actions, states)
+        V = Q.max(axis=0)
+    return Q.argmax(axis=0)
+
+
+def mu_of(policy_matrix):
+    """Exact mu = (1 - gamma) d0 P_pi (I - gamma P_pi)^-1 phi for a (states, states) transition matrix."""
+    occupancy = np.linalg.solve((np.eye(len(START)) - GAMMA * policy_matrix).T, START)
+    return (1 - GAMMA) * occupancy @ policy_matrix @ PHI
+
+
+def matrix_of(policy):
+    return P[policy, CELLS]
+
+
+RANDOM_MATRIX = P.mean(axis=0)
+TRUE_W = np.array([1.0, -0.5, -0.5, 0.0])
+MU_EXPERT = mu_of(matrix_of(optimal_policy(TRUE_W)))
+
+
+def _tabular_steps():
+    policies = {}
+
+    def train(index, w):
+        policies[index] = optimal_policy(w)
+        return {"timesteps": 1}
+
+    def estimate(index):
+        matrix = RANDOM_MATRIX if index == 0 else matrix_of(policies[index])
+        return mu_of(matrix), np.zeros(PHI.shape[1])
+
+    return train, estimate
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_loop_recovers_the_expert_on_a_gridworld(method):
+    train, estimate = _tabular_steps()
+    result = run_irl(
+        method=method, mu_expert=MU_EXPERT, train_apprentice=train, estimate_mu=estimate,
+        epsilon=1e-2, max_iterations=30,
+    )
+    assert result.stop_reason == "converged"
+    assert result.final_t <= 1e-2
+    mus = np.stack([it.mu for it in result.iterations[1:]])
+    lam = mixture_weights(MU_EXPERT, mus)
+    assert np.linalg.norm(MU_EXPERT - lam @ mus) <= 1e-2 + 1e-6
+    # Margins of max-margin never grow; every apprentice was trained on the weights the rule chose.
+    ts = [it.t for it in result.iterations[1:]] + [result.final_t]
+    if method == "max-margin":
+        assert all(b <= a + 1e-7 for a, b in zip(ts, ts[1:], strict=False))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_loop_resumes_to_the_same_history(method):
+    train, estimate = _tabular_steps()
+    kwargs = dict(method=method, mu_expert=MU_EXPERT, epsilon=1e-9, max_iterations=4)
+    full = run_irl(train_apprentice=train, estimate_mu=estimate, **kwargs)
+    train2, estimate2 = _tabular_steps()
+    for it in full.iterations[1:3]:
+        train2(it.index, it.w)  # the resumed run gets its finished apprentices back
+    seen = []
+    resumed = run_irl(
+        train_apprentice=train2, estimate_mu=estimate2, done=full.iterations[:3], on_iteration=seen.append, **kwargs
+    )
+    assert [it.index for it in seen] == [3, 4]
+    for a, b in zip(full.iterations, resumed.iterations, strict=True):
+        np.testing.assert_allclose(a.mu, b.mu)
+        if a.w is not None:
+            np.testing.assert_allclose(a.w, b.w, atol=1e-6)
+
+
+def test_budget_stops_the_loop_and_rejects_gaps():
+    train, estimate = _tabular_steps()
+    result = run_irl(
+        method="projection", mu_expert=MU_EXPERT, train_apprentice=train, estimate_mu=estimate,
+        epsilon=1e-12, max_iterations=1,
+    )
+    assert result.stop_reason == "max_iterations" and len(result.iterations) == 2
+    with pytest.raises(ValueError, match="without gaps"):
+        run_irl(
+            method="projection", mu_expert=MU_EXPERT, train_apprentice=train, estimate_mu=estimate,
+            epsilon=0.1, max_iterations=3, done=result.iterations[1:],
+        )
