@@ -40,9 +40,13 @@ def load_demos(path: Path, *, env_id: str, horizon: int) -> Episodes:
         raise UserError(f"demonstrations {path} lack the key(s) {', '.join(missing)}; {fix}")
     version = int(contents["schema_version"])
     if version != SCHEMA_VERSION:
-        raise UserError(f"demonstrations {path} have schema version {version}, expected {SCHEMA_VERSION}; {fix}")
+        raise UserError(
+            f"demonstrations {path} have schema version {version}, expected {SCHEMA_VERSION}; {fix}"
+        )
     if str(contents["env_id"]) != env_id:
-        raise UserError(f"demonstrations {path} were recorded on {contents['env_id']}, this run uses {env_id}; {fix}")
+        raise UserError(
+            f"demonstrations {path} were recorded on {contents['env_id']}, this run uses {env_id}; {fix}"
+        )
     if int(contents["horizon"]) != horizon:
         raise UserError(
             f"demonstrations {path} have horizon {int(contents['horizon'])}, this run uses {horizon}; {fix}"
@@ -72,7 +76,9 @@ def _check_arrays(path: Path, arrays: dict[str, np.ndarray], horizon: int, fix: 
             raise UserError(f"demonstrations {path}: {name} has shape {array.shape}, expected {shape}; {fix}")
         if name == "success":
             if array.dtype != np.bool_:
-                raise UserError(f"demonstrations {path}: success has dtype {array.dtype}, expected bool; {fix}")
+                raise UserError(
+                    f"demonstrations {path}: success has dtype {array.dtype}, expected bool; {fix}"
+                )
             continue
         if not np.issubdtype(array.dtype, np.number):
             raise UserError(f"demonstrations {path}: {name} has dtype {array.dtype}, expected numbers; {fix}")

@@ -1,6 +1,7 @@
 """The env factory: panda-gym headless, fixed horizon, reseeded every reset, optional learned reward."""
 
 import contextlib
+import ctypes
 import os
 import sys
 from collections.abc import Callable
@@ -8,26 +9,31 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import panda_gym  # noqa: F401  (registers the Panda envs)
 
 from experts.seeding import Stream, draw_seeds, stream_rng
 from irl.errors import UserError
 
+_LIBC = ctypes.CDLL(None)
+
+
 @contextlib.contextmanager
-def _quiet_stdout() -> Any:
-    """Silence the process's stdout file descriptor (C extensions write to it directly)."""
+def _quiet_c_output() -> Any:
+    """Silence stdout and stderr at the file-descriptor level: pybullet's C code prints on connect."""
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = {fd: os.dup(fd) for fd in (1, 2)}
     try:
         with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 1)
+            for fd in saved:
+                os.dup2(devnull.fileno(), fd)
         yield
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        _LIBC.fflush(None)  # C stdio may still hold what was printed; flush it into /dev/null
+        for fd, copy in saved.items():
+            os.dup2(copy, fd)
+            os.close(copy)
 
-
-with _quiet_stdout():  # pybullet prints its build time on import
-    import panda_gym  # noqa: F401,E402  (registers the Panda envs)
 
 #: info keys where the true task's signal is kept, for evaluation only.
 TRUE_REWARD = "true_reward"
@@ -102,9 +108,12 @@ def make_base_env(env_id: str) -> gym.Env:
         spec = gym.spec(env_id)
     except gym.error.Error:
         raise UserError(f"unknown env id {env_id!r}; use PandaReach-v3") from None
-    with _quiet_stdout():  # pybullet's C code prints its argv on connect
+    with _quiet_c_output():
         env = gym.make(spec, render_mode="rgb_array", renderer="Tiny", disable_env_checker=True).unwrapped
-    if not isinstance(env.observation_space, gym.spaces.Dict) or "desired_goal" not in env.observation_space.spaces:
+    if (
+        not isinstance(env.observation_space, gym.spaces.Dict)
+        or "desired_goal" not in env.observation_space.spaces
+    ):
         raise UserError(f"env {env_id!r} is not goal-conditioned; use PandaReach-v3")
     return env
 
@@ -125,4 +134,4 @@ def make_env(
 
 
 def success_threshold(env: gym.Env) -> float:
-    return float(env.unwrapped.task.distance_threshold)
+    return float(env.unwrapped.task.distance_threshold)  # type: ignore[attr-defined]

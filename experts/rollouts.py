@@ -73,7 +73,9 @@ class RolloutRunner:
 
     def __init__(self, env_id: str, horizon: int, n_envs: int = 8) -> None:
         self.horizon = horizon
-        self.envs = [make_env(env_id, horizon=horizon, stream=Stream.EVALUATION, seed=i) for i in range(n_envs)]
+        self.envs = [
+            make_env(env_id, horizon=horizon, stream=Stream.EVALUATION, seed=i) for i in range(n_envs)
+        ]
 
     def close(self) -> None:
         for env in self.envs:
@@ -82,7 +84,9 @@ class RolloutRunner:
     def run(self, policy: Policy, seeds: np.ndarray) -> Episodes:
         """Roll ``policy`` out once per reset seed in ``seeds``."""
         n = len(self.envs)
-        return Episodes.concatenate([self._run_batch(policy, seeds[i : i + n]) for i in range(0, len(seeds), n)])
+        return Episodes.concatenate(
+            [self._run_batch(policy, seeds[i : i + n]) for i in range(0, len(seeds), n)]
+        )
 
     def _run_batch(self, policy: Policy, seeds: np.ndarray) -> Episodes:
         envs, T = self.envs[: len(seeds)], self.horizon

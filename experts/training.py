@@ -20,7 +20,7 @@ from experts.envs import make_env
 from experts.seeding import Stream
 from irl.errors import UserError
 
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"td3": TD3, "ddpg": DDPG}
+ALGORITHMS: dict[str, type[TD3]] = {"td3": TD3, "ddpg": DDPG}  # DDPG subclasses TD3
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,10 @@ def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
         gradient_steps=1,
         action_noise=_action_noise(settings, env.action_space.shape[0]),
         replay_buffer_class=HerReplayBuffer,
-        replay_buffer_kwargs={"n_sampled_goal": settings.her_k, "goal_selection_strategy": settings.her_strategy},
+        replay_buffer_kwargs={
+            "n_sampled_goal": settings.her_k,
+            "goal_selection_strategy": settings.her_strategy,
+        },
         policy_kwargs={"net_arch": list(settings.net_arch)},
         seed=seed,
         device="cpu",
@@ -98,14 +101,23 @@ def train(
     stream: Stream,
     reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     progress_bar: bool | None = None,
+    init_from: Path | None = None,
 ) -> tuple[BaseAlgorithm, dict[str, Any]]:
     """Train a model for ``settings.timesteps`` env steps; return it with its training metrics.
 
     With ``reward_fn`` the env's reward and ``compute_reward`` are replaced by it (apprentice training);
-    without, the learner optimises the true task reward (expert training).
+    without, the learner optimises the true task reward (expert training). With ``init_from`` the
+    networks start from that saved model (a warm start) with a fresh replay buffer, so no reward of an
+    earlier w is ever replayed.
     """
     env = training_env(env_id, horizon, stream, seed, reward_fn)
-    model = build_model(settings, env, seed)
+    if init_from is None:
+        model = build_model(settings, env, seed)
+    else:
+        torch.set_num_threads(1)
+        model = ALGORITHMS[settings.algo].load(init_from, env=env, device="cpu")
+        model.set_random_seed(seed)
+        model.action_noise = _action_noise(settings, env.action_space.shape[0])
     if progress_bar is None:
         progress_bar = sys.stderr.isatty()
     start = time.perf_counter()

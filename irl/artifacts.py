@@ -46,7 +46,9 @@ def write_text(path: Path, text: str) -> None:
         with atomic_path(path) as tmp:
             tmp.write_text(text, encoding="utf-8")
     except OSError as exc:
-        raise UserError(f"cannot write {path}: {exc.strerror}; free space or choose another --run-dir") from exc
+        raise UserError(
+            f"cannot write {path}: {exc.strerror}; free space or choose another --run-dir"
+        ) from exc
 
 
 def write_json(path: Path, data: Any) -> None:
@@ -64,9 +66,11 @@ def write_if_changed(path: Path, text: str) -> bool:
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     try:
         with atomic_path(path) as tmp, open(tmp, "wb") as handle:
-            np.savez_compressed(handle, **arrays)
+            np.savez_compressed(handle, **arrays)  # type: ignore[arg-type]
     except OSError as exc:
-        raise UserError(f"cannot write {path}: {exc.strerror}; free space or choose another --run-dir") from exc
+        raise UserError(
+            f"cannot write {path}: {exc.strerror}; free space or choose another --run-dir"
+        ) from exc
 
 
 def read_json(path: Path, what: str, stage: str) -> Any:

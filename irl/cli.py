@@ -10,7 +10,6 @@ from irl.errors import UserError
 from irl.loop import METHODS
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USER = 0, 1, 2
-STAGES = ("expert", "demos", "features", "learn", "evaluate", "report", "pipeline")
 
 
 def _log(message: str) -> None:
@@ -31,7 +30,11 @@ def _parser() -> argparse.ArgumentParser:
     common.add_argument("--run-dir", type=Path, help="run folder (default: runs/<config file name>)")
     common.add_argument("--force", action="store_true", help="rerun the stage even if it is up to date")
     common.add_argument(
-        "--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
         help="override one config value, e.g. --set expert.algo=ddpg (repeatable)",
     )
     common.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -44,9 +47,13 @@ def _parser() -> argparse.ArgumentParser:
         "evaluate": "score every policy on the true task",
         "report": "write report/index.html, report.md and figures",
         "pipeline": "run every stage in order, skipping those up to date",
+        "configure": "only resolve the config and record it in the run folder",
+        "status": "say which stages are up to date, stale or missing",
     }
     commands = {name: sub.add_parser(name, parents=[common], help=text) for name, text in helps.items()}
-    commands["expert"].add_argument("--algo", choices=("td3", "ddpg", "scripted"), help="= --set expert.algo=")
+    commands["expert"].add_argument(
+        "--algo", choices=("td3", "ddpg", "scripted"), help="= --set expert.algo="
+    )
     commands["demos"].add_argument("--episodes", type=int, help="= --set demos.episodes=")
     commands["learn"].add_argument("--method", choices=METHODS, help="default: every method in [irl].methods")
     return parser
@@ -74,13 +81,20 @@ def run(args: argparse.Namespace) -> None:
     from irl.rundir import prepare_run
 
     config, paths = prepare_run(_run_dir(args), args.config, args.overrides + _shortcut_overrides(args))
+    if args.stage == "configure":
+        return _log(f"configure: {paths.config} and {paths.params('expert').parent}/ record the config")
+    if args.stage == "status":
+        for stage, state in stages.stage_status(config, paths).items():
+            _log(f"{stage}: {state}")
+        return None
     force, log = args.force, _log
     methods = [args.method] if getattr(args, "method", None) else list(config.irl.methods)
     steps: dict[str, list[Callable[[], None]]] = {
         "expert": [lambda: stages.run_expert(config, paths, force, log)],
         "demos": [lambda: stages.run_demos(config, paths, force, log)],
         "features": [lambda: stages.run_features(config, paths, force, log)],
-        "learn": [lambda m=m: stages.run_learn(config, paths, m, force, log) for m in methods],
+        "learn": [lambda m=m: stages.run_learn(config, paths, m, force, log) for m in methods]
+        + [lambda: stages.write_irl_summary(config, paths)],
         "evaluate": [lambda: scoring.run_evaluate(config, paths, force, log)],
         "report": [lambda: report.run_report(config, paths, force, log)],
     }

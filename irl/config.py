@@ -78,7 +78,7 @@ class ExpertConfig(AgentConfig):
     """[expert]: the demonstrator. ``algo = "scripted"`` is a proportional controller, no training."""
 
     algo: str = _choice("td3", (*RL_ALGOS, "scripted"), "SB3 algorithm, or the scripted controller")
-    timesteps: int = _positive_int(6000, "env steps of training")
+    timesteps: int = _positive_int(5000, "env steps of training")
     gamma: float = _open_unit(0.95, "the expert's own discount for its true-reward training")
     eval_episodes: int = _positive_int(200, "deterministic evaluation episodes")
     scripted_gain: float = _positive(1.0, "gain of the scripted controller, in actions per 5 cm")
@@ -110,13 +110,21 @@ class IrlConfig:
         "IRL methods the pipeline runs",
     )
     epsilon: float = _positive(0.02, "stop when the margin t <= epsilon")
-    max_iterations: int = _positive_int(5, "at most this many apprentices per method")
+    max_iterations: int = _positive_int(4, "at most this many apprentices per method")
     mu_episodes: int = _positive_int(100, "rollouts per apprentice to estimate its mu")
 
 
 @dataclass
 class ApprenticeConfig(AgentConfig):
     """[apprentice]: the RL step inside the loop; its discount is [features].gamma."""
+
+    warm_start: bool = _spec(
+        True,
+        "true or false",
+        lambda v: True,
+        "start apprentice i >= 2 from the earlier apprentice scoring best under w^(i), with a fresh buffer",
+    )
+    warm_start_timesteps: int = _positive_int(2500, "env steps of a warm-started apprentice")
 
 
 @dataclass
@@ -164,8 +172,10 @@ def _type_ok(value: Any, annotation: Any) -> bool:
 
 
 def _type_name(annotation: Any) -> str:
-    return getattr(annotation, "__name__", str(annotation)) if typing.get_origin(annotation) is None else str(
-        annotation
+    return (
+        getattr(annotation, "__name__", str(annotation))
+        if typing.get_origin(annotation) is None
+        else str(annotation)
     )
 
 
@@ -245,6 +255,7 @@ def describe_keys() -> str:
         cls = typing.get_type_hints(Config)[section.name]
         lines.append(cls.__doc__.splitlines()[0])
         for f in dataclasses.fields(cls):
-            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-            lines.append(f"  {f.name} = {default!r}: {f.metadata['doc']} ({f.metadata['allowed']})")
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc,operator]
+            value = tomli_w.dumps({"v": default})[4:].strip()
+            lines.append(f"  {f.name} = {value}: {f.metadata['doc']} ({f.metadata['allowed']})")
     return "\n".join(lines)

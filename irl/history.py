@@ -36,8 +36,10 @@ def commit_iteration(staging: Path, final: Path, iteration: Iteration) -> None:
 
 def load_iterations(method_dir: Path, k: int) -> list[Iteration]:
     """Finished iterations 0, 1, ... of an interrupted run; stops at the first gap."""
-    found = sorted(int(m.group(1)) for p in method_dir.glob("iter_*") if (m := ITERATION_DIR.fullmatch(p.name)))
-    iterations = []
+    found = sorted(
+        int(m.group(1)) for p in method_dir.glob("iter_*") if (m := ITERATION_DIR.fullmatch(p.name))
+    )
+    iterations: list[Iteration] = []
     for index in found:
         if index != len(iterations):
             break
@@ -62,7 +64,9 @@ def _load_iteration(folder: Path, index: int, k: int) -> Iteration:
         mu = _vector(mu_json.get("mu"), k, f"{folder / 'mu.json'}: mu")
         stderr = _vector(mu_json.get("mu_stderr"), k, f"{folder / 'mu.json'}: mu_stderr")
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise UserError(f"iteration folder {folder} is malformed ({exc}); rerun `irl learn --force`") from None
+        raise UserError(
+            f"iteration folder {folder} is malformed ({exc}); rerun `irl learn --force`"
+        ) from None
     return Iteration(index=index, w=w, t=t, mu=mu, mu_stderr=stderr, metrics=metrics)
 
 
@@ -71,11 +75,15 @@ def load_history(path: Path, method: str) -> dict[str, Any]:
     history = read_json(path, "IRL history", f"learn --method {method}")
     try:
         if history["method"] != method:
-            raise UserError(f"{path} is the history of {history['method']!r}, expected {method!r}; rerun learn")
+            raise UserError(
+                f"{path} is the history of {history['method']!r}, expected {method!r}; rerun learn"
+            )
         indices = [it["index"] for it in history["iterations"]]
         if indices != list(range(len(indices))):
             raise UserError(f"{path}: iterations are not numbered 0, 1, 2, ...; rerun `irl learn --force`")
         history["mixture"]["lambda"], history["mixture"]["indices"]  # noqa: B018
     except (KeyError, TypeError) as exc:
-        raise UserError(f"{path} lacks {exc} or is malformed; rerun `irl learn --method {method} --force`") from None
+        raise UserError(
+            f"{path} lacks {exc} or is malformed; rerun `irl learn --method {method} --force`"
+        ) from None
     return history

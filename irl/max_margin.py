@@ -23,4 +23,4 @@ def max_margin_weights(mu_expert: np.ndarray, mus: np.ndarray) -> tuple[np.ndarr
     t = cp.Variable()
     constraints = [(mus - mu_expert) @ w + t <= 0, cp.norm(w, 2) <= 1]
     solve(cp.Problem(cp.Maximize(t), constraints), "max-margin weights")
-    return np.asarray(w.value, dtype=np.float64), float(t.value)
+    return np.asarray(w.value, dtype=np.float64), float(t.value)  # type: ignore[arg-type]

@@ -18,11 +18,25 @@ from irl.errors import UserError  # noqa: E402
 from irl.history import load_history  # noqa: E402
 from irl.rundir import RunPaths  # noqa: E402
 from irl.scoring import load_evaluation  # noqa: E402
-from irl.stages import Log, _skip  # noqa: E402
+from irl.stages import Log, skip_if_up_to_date  # noqa: E402
 
-LIBRARIES = ("torch", "stable-baselines3", "gymnasium", "panda-gym", "pybullet", "cvxpy", "numpy", "matplotlib")
+LIBRARIES = (
+    "torch",
+    "stable-baselines3",
+    "gymnasium",
+    "panda-gym",
+    "pybullet",
+    "cvxpy",
+    "numpy",
+    "matplotlib",
+)
 COLUMNS = (
-    "policy", "success (95% CI)", "return (95% CI)", "norm. success", "norm. return", "||mu - mu_E||",
+    "policy",
+    "success (95% CI)",
+    "return (95% CI)",
+    "norm. success",
+    "norm. return",
+    "||mu - mu_E||",
     "train env steps",
 )
 
@@ -37,15 +51,17 @@ def table_rows(evaluation: dict[str, Any]) -> list[list[str]]:
     for name, entry in evaluation["policies"].items():
         lo, hi = entry["success_ci95"]
         rlo, rhi = entry["return_ci95"]
-        rows.append([
-            name,
-            f"{entry['success_rate']:.3f} ({lo:.3f}-{hi:.3f})",
-            f"{entry['mean_return']:.2f} ({rlo:.2f} to {rhi:.2f})",
-            _fmt(entry["normalised_success_rate"]),
-            _fmt(entry["normalised_mean_return"]),
-            f"{entry['mu_distance']:.4f}",
-            str(entry["train_env_steps"]),
-        ])
+        rows.append(
+            [
+                name,
+                f"{entry['success_rate']:.3f} ({lo:.3f}-{hi:.3f})",
+                f"{entry['mean_return']:.2f} ({rlo:.2f} to {rhi:.2f})",
+                _fmt(entry["normalised_success_rate"]),
+                _fmt(entry["normalised_mean_return"]),
+                f"{entry['mu_distance']:.4f}",
+                str(entry["train_env_steps"]),
+            ]
+        )
     return rows
 
 
@@ -78,15 +94,24 @@ def plot_distance_and_success(histories: dict[str, dict], evaluation: dict, path
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
     for method, h in histories.items():
         its = h["iterations"]
-        left.plot([it["index"] for it in its], [it["distance_to_expert"] for it in its], marker="o", label=method)
+        left.plot(
+            [it["index"] for it in its], [it["distance_to_expert"] for it in its], marker="o", label=method
+        )
         apprentices = [it["index"] for it in its[1:]]
         success = [evaluation["policies"][f"{method}/apprentice_{i}"]["success_rate"] for i in apprentices]
         right.plot(apprentices, success, marker="o", label=method)
     right.axhline(evaluation["policies"]["expert"]["success_rate"], color="green", ls="--", label="expert")
-    left.set(xlabel="iteration i (0 = random)", ylabel="||mu^(i) - mu_E||_2",
-             title="Feature-expectation distance per iteration")
-    right.set(xlabel="iteration i", ylabel="true success rate", ylim=(-0.05, 1.05),
-              title="True success of each apprentice")
+    left.set(
+        xlabel="iteration i (0 = random)",
+        ylabel="||mu^(i) - mu_E||_2",
+        title="Feature-expectation distance per iteration",
+    )
+    right.set(
+        xlabel="iteration i",
+        ylabel="true success rate",
+        ylim=(-0.05, 1.05),
+        title="True success of each apprentice",
+    )
     left.legend()
     right.legend()
     _save(fig, path)
@@ -144,7 +169,9 @@ def plot_paths(paths_file: Path, names: list[str], threshold: float, path: Path)
                 ax.plot(*achieved[e, 0, [a, b]], "o", color=line.get_color(), mfc="none")
                 ax.plot(*goals[e, [a, b]], "*", color=line.get_color(), ms=14, mec="black")
                 ax.add_patch(plt.Circle(goals[e, [a, b]], threshold, color=line.get_color(), alpha=0.15))
-            ax.set(title=f"{name}\n{label}", xlabel="xyz"[a] + " (m)", ylabel="xyz"[b] + " (m)", aspect="equal")
+            ax.set(
+                title=f"{name}\n{label}", xlabel="xyz"[a] + " (m)", ylabel="xyz"[b] + " (m)", aspect="equal"
+            )
     fig.suptitle("End-effector paths (o start, * goal, disc = 5 cm success radius)")
     _save(fig, path)
 
@@ -163,8 +190,12 @@ def run_report(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     """Write ``report/index.html``, ``report/report.md`` and the PNG figures from the run's files."""
     methods = list(config.irl.methods)
     missing = [
-        (p, stage) for p, stage in [(paths.expert_metrics, "expert"), (paths.demos, "demos"),
-                                    (paths.expert_features, "features")]
+        (p, stage)
+        for p, stage in [
+            (paths.expert_metrics, "expert"),
+            (paths.demos, "demos"),
+            (paths.expert_features, "features"),
+        ]
         + [(paths.history(m), f"learn --method {m}") for m in methods]
         + [(paths.evaluation, "evaluate")]
         if not p.exists()
@@ -172,8 +203,7 @@ def run_report(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     if missing:
         raise UserError(f"cannot report: {missing[0][0]} is missing; run `irl {missing[0][1]}` first")
     out = paths.report_dir
-    inputs = [paths.params("report"), paths.evaluation, paths.evaluation_paths] + [paths.history(m) for m in methods]
-    if _skip("report", [out / "index.html", out / "report.md"], inputs, force, log):
+    if skip_if_up_to_date("report", config, paths, force, log):
         return
     evaluation = load_evaluation(paths.evaluation)
     histories = {m: load_history(paths.history(m), m) for m in methods}
@@ -203,11 +233,14 @@ def _summary_lines(histories: dict[str, dict]) -> list[str]:
     for method, h in histories.items():
         mix = h["mixture"]
         lam = ", ".join(f"pi{i}: {v:.3f}" for i, v in zip(mix["indices"], mix["lambda"], strict=True))
-        noise = " (below the noise floor of mu_E: not distinguishable from convergence)" if h[
-            "final_t_below_noise_floor"] else ""
+        noise = (
+            " (below the noise floor of mu_E: not distinguishable from convergence)"
+            if h["final_t_below_noise_floor"]
+            else ""
+        )
         lines.append(
-            f"{method}: stopped by {h['stop_reason']} after {len(h['iterations']) - 1} apprentice(s), final t = "
-            f"{h['final_t']:.4f}{noise}; mixture lambda = [{lam}], ||mu_E - mu_mix|| = "
+            f"{method}: stopped by {h['stop_reason']} after {len(h['iterations']) - 1} apprentice(s), "
+            f"final t = {h['final_t']:.4f}{noise}; mixture lambda = [{lam}], ||mu_E - mu_mix|| = "
             f"{mix['distance_to_expert']:.4f} ({100 * mix['relative_distance']:.1f}% of ||mu_E||); "
             f"{h['apprentice_env_steps']} apprentice env steps, {h['wall_s']:.0f} s"
         )
@@ -248,13 +281,13 @@ def _html(rows, summary, figures, config_text, versions, evaluation, out: Path) 
 td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}td:first-child{{text-align:left}}
 img{{max-width:100%}}pre{{background:#f4f4f4;padding:1em}}</style></head><body>
 <h1>Apprenticeship learning report</h1>
-<p>True-task evaluation over {evaluation['episodes']} deterministic episodes per policy on seeds disjoint from
+<p>True-task evaluation over {evaluation["episodes"]} deterministic episodes per policy on seeds disjoint from
 training; success = end-effector within 5 cm of the goal at the last step. Normalised scores are
 (score - random) / (expert - random).</p>
 <table><tr>{head}</tr>{body}</table>
-<h2>IRL runs</h2><ul>{''.join(f'<li>{esc(s)}</li>' for s in summary)}</ul>
+<h2>IRL runs</h2><ul>{"".join(f"<li>{esc(s)}</li>" for s in summary)}</ul>
 <h2>Figures</h2>{images}
 <h2>Configuration</h2><pre>{esc(config_text)}</pre>
-<h2>Library versions</h2><ul>{''.join(f'<li>{esc(k)} {esc(v)}</li>' for k, v in versions.items())}</ul>
+<h2>Library versions</h2><ul>{"".join(f"<li>{esc(k)} {esc(v)}</li>" for k, v in versions.items())}</ul>
 </body></html>
 """

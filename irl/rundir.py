@@ -55,6 +55,10 @@ class RunPaths:
         return self.method_dir(method) / f"iter_{index:03d}"
 
     @property
+    def irl_summary(self) -> Path:
+        return self.root / "irl" / "summary.json"
+
+    @property
     def evaluation(self) -> Path:
         return self.root / "evaluation.json"
 

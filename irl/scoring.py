@@ -13,7 +13,7 @@ from irl.errors import UserError
 from irl.evaluation import summarise_true_task
 from irl.history import load_history
 from irl.rundir import RunPaths
-from irl.stages import Log, _require, _skip, expert_policy, features_of, load_expert_features
+from irl.stages import Log, expert_policy, features_of, load_expert_features, require, skip_if_up_to_date
 from irl.stats import normalised
 
 
@@ -41,9 +41,8 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
 
     methods = list(config.irl.methods)
     for method in methods:
-        _require(paths.history(method), f"learn --method {method}")
-    inputs = [paths.params("evaluate"), paths.expert_metrics] + [paths.history(m) for m in methods]
-    if _skip("evaluate", [paths.evaluation, paths.evaluation_paths], inputs, force, log):
+        require(paths.history(method), f"learn --method {method}")
+    if skip_if_up_to_date("evaluate", config, paths, force, log):
         return
     start = time.perf_counter()
     run = config.run
@@ -69,9 +68,15 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
         keep = config.report.path_episodes
         path_arrays[f"{name}/achieved_goal"] = episodes.achieved_goal[:keep].astype(np.float32)
         path_arrays[f"{name}/desired_goal"] = episodes.desired_goal[:keep, 0].astype(np.float32)
-        log(f"evaluate: {name}: success {scored[name]['success_rate']:.3f}, return {scored[name]['mean_return']:.2f}")
+        entry = scored[name]
+        log(f"evaluate: {name}: success {entry['success_rate']:.3f}, return {entry['mean_return']:.2f}")
 
-    score("expert", "expert", runner.run(expert_policy(config, paths), seeds), expert_metrics.get("timesteps", 0))
+    score(
+        "expert",
+        "expert",
+        runner.run(expert_policy(config, paths), seeds),
+        expert_metrics.get("timesteps", 0),
+    )
     random_policy = UniformRandom(stream_rng(Stream.EVALUATION, run.seed, salt=10**6))
     score("random", "random", runner.run(random_policy, seeds), 0)
     for method in methods:
@@ -81,16 +86,32 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
             model_path = paths.iteration_dir(method, it["index"]) / "apprentice.zip"
             policies[it["index"]] = SB3Policy.load(model_path)
             steps[it["index"]] = it["metrics"].get("timesteps", 0)
-            score(f"{method}/apprentice_{it['index']}", "apprentice", runner.run(policies[it["index"]], seeds),
-                  steps[it["index"]], method=method, iteration=it["index"], t=it["t"])
+            score(
+                f"{method}/apprentice_{it['index']}",
+                "apprentice",
+                runner.run(policies[it["index"]], seeds),
+                steps[it["index"]],
+                method=method,
+                iteration=it["index"],
+                t=it["t"],
+            )
         mixture = history["mixture"]
         if not all(i in policies for i in mixture["indices"]):
-            raise UserError(f"{paths.history(method)}: its mixture names policies without a model; rerun learn")
+            raise UserError(
+                f"{paths.history(method)}: its mixture names policies without a model; rerun learn"
+            )
         lam = np.asarray(mixture["lambda"])
         rng = stream_rng(Stream.EVALUATION, run.seed, salt=1 + methods.index(method))
         episodes = _mixture_episodes(runner, [policies[i] for i in mixture["indices"]], lam, seeds, rng)
-        score(f"{method}/mixture", "mixture", episodes, sum(steps.values()), method=method,
-              lam=lam.tolist(), indices=mixture["indices"])
+        score(
+            f"{method}/mixture",
+            "mixture",
+            episodes,
+            sum(steps.values()),
+            method=method,
+            lam=lam.tolist(),
+            indices=mixture["indices"],
+        )
     runner.close()
     _add_normalised_scores(scored)
     write_npz(paths.evaluation_paths, path_arrays)

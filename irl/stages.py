@@ -4,6 +4,7 @@ Heavy imports (torch, SB3, pybullet) happen inside the stages, so ``irl report``
 answer quickly.
 """
 
+import dataclasses
 import shutil
 import time
 from collections.abc import Callable
@@ -13,7 +14,14 @@ from typing import Any
 import numpy as np
 
 from features import estimate_feature_expectations, get_feature_map
-from irl.artifacts import is_up_to_date, make_staging_dir, read_json, remove_leftovers, write_json
+from irl.artifacts import (
+    is_up_to_date,
+    make_staging_dir,
+    read_json,
+    remove_leftovers,
+    write_if_changed,
+    write_json,
+)
 from irl.config import AgentConfig, Config
 from irl.errors import UserError
 from irl.evaluation import summarise_true_task
@@ -25,14 +33,15 @@ from irl.rundir import RunPaths
 Log = Callable[[str], None]
 
 
-def _skip(stage: str, outputs: list[Path], inputs: list[Path], force: bool, log: Log) -> bool:
+def skip_if_up_to_date(stage: str, config: Config, paths: RunPaths, force: bool, log: Log) -> bool:
+    outputs, inputs = stage_io(config, paths)[stage]
     if not force and is_up_to_date(outputs, inputs):
         log(f"{stage}: up to date ({outputs[0]}); use --force to rerun")
         return True
     return False
 
 
-def _require(path: Path, stage: str) -> None:
+def require(path: Path, stage: str) -> None:
     if not path.exists():
         raise UserError(f"{path} does not exist; run `irl {stage}` first")
 
@@ -75,11 +84,11 @@ def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     from experts.training import save_model, train
 
     cfg, run = config.expert, config.run
-    outputs = [paths.expert_metrics] + ([] if cfg.algo == "scripted" else [paths.expert_model])
-    if _skip("expert", outputs, [paths.params("expert")], force, log):
+    if skip_if_up_to_date("expert", config, paths, force, log):
         return
     start = time.perf_counter()
     if cfg.algo == "scripted":
+        policy: Any
         policy, train_metrics = ScriptedReacher(cfg.scripted_gain), {"algo": "scripted", "timesteps": 0}
         paths.expert_model.unlink(missing_ok=True)
     else:
@@ -116,12 +125,14 @@ def run_demos(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     from experts.rollouts import RolloutRunner
     from experts.seeding import Stream, episode_seeds
 
-    _require(paths.expert_metrics, "expert")
-    if _skip("demos", [paths.demos], [paths.params("demos"), paths.expert_metrics], force, log):
+    require(paths.expert_metrics, "expert")
+    if skip_if_up_to_date("demos", config, paths, force, log):
         return
     run = config.run
     runner = RolloutRunner(run.env_id, run.horizon)
-    episodes = runner.run(expert_policy(config, paths), episode_seeds(Stream.DEMOS, run.seed, config.demos.episodes))
+    episodes = runner.run(
+        expert_policy(config, paths), episode_seeds(Stream.DEMOS, run.seed, config.demos.episodes)
+    )
     runner.close()
     save_demos(paths.demos, episodes, env_id=run.env_id, seed=run.seed)
     log(f"demos: {len(episodes)} episodes of {episodes.horizon} steps -> {paths.demos}")
@@ -136,8 +147,8 @@ def run_features(config: Config, paths: RunPaths, force: bool, log: Log) -> None
     """mu_E from the demonstrations into ``expert_features.json``."""
     from experts.demos import load_demos
 
-    _require(paths.demos, "demos")
-    if _skip("features", [paths.expert_features], [paths.params("features"), paths.demos], force, log):
+    require(paths.demos, "demos")
+    if skip_if_up_to_date("features", config, paths, force, log):
         return
     feature_map = get_feature_map(config.features.map)
     episodes = load_demos(paths.demos, env_id=config.run.env_id, horizon=config.run.horizon)
@@ -162,10 +173,16 @@ def load_expert_features(config: Config, paths: RunPaths) -> dict[str, Any]:
     """``expert_features.json``, checked against the run's feature map, gamma and horizon."""
     data = read_json(paths.expert_features, "expert feature expectations", "features")
     fix = "rerun `irl features --force`"
-    expected = {"feature_map": config.features.map, "gamma": config.features.gamma, "horizon": config.run.horizon}
+    expected = {
+        "feature_map": config.features.map,
+        "gamma": config.features.gamma,
+        "horizon": config.run.horizon,
+    }
     for key, value in expected.items():
         if data.get(key) != value:
-            raise UserError(f"{paths.expert_features} has {key} = {data.get(key)!r} but the config says {value!r}; {fix}")
+            raise UserError(
+                f"{paths.expert_features} has {key} = {data.get(key)!r} but the config says {value!r}; {fix}"
+            )
     k = get_feature_map(config.features.map).dim
     for key in ("mu", "stderr"):
         values = np.asarray(data.get(key, []), dtype=np.float64)
@@ -185,18 +202,24 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
     from experts.seeding import Stream, episode_seeds, stream_rng
     from experts.training import save_model, train
 
-    _require(paths.expert_features, "features")
+    require(paths.expert_features, "features")
     history_path, method_dir = paths.history(method), paths.method_dir(method)
-    if _skip(f"learn {method}", [history_path], [paths.params("learn"), paths.expert_features], force, log):
+    if skip_if_up_to_date(f"learn {method}", config, paths, force, log):
         return
     expert = load_expert_features(config, paths)
     mu_expert = np.asarray(expert["mu"])
     feature_map = get_feature_map(config.features.map)
     run, cfg = config.run, config.irl
-    if force and method_dir.exists():
+    # Finished iterations are resumed only if they were made under the same parameters.
+    params_text = paths.params("learn").read_text(encoding="utf-8")
+    stamp = method_dir / "params.toml"
+    if method_dir.exists() and (
+        force or not stamp.is_file() or stamp.read_text(encoding="utf-8") != params_text
+    ):
         shutil.rmtree(method_dir)
-    history_path.unlink(missing_ok=True)  # stale until this run finishes
     method_dir.mkdir(parents=True, exist_ok=True)
+    write_if_changed(stamp, params_text)
+    history_path.unlink(missing_ok=True)  # stale until this run finishes
     remove_leftovers(method_dir)
     done = load_iterations(method_dir, feature_map.dim)
     if done:
@@ -204,7 +227,9 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
 
     runner = RolloutRunner(run.env_id, run.horizon)
     staging: dict[int, Path] = {}
-    settings = _agent_settings(config.apprentice, config.features.gamma)
+    apprentice_mus = {it.index: it.mu for it in done if it.index >= 1}
+    scratch = _agent_settings(config.apprentice, config.features.gamma)
+    warm = dataclasses.replace(scratch, timesteps=config.apprentice.warm_start_timesteps)
 
     def train_apprentice(index: int, w: np.ndarray) -> dict[str, Any]:
         w_unit = w / np.linalg.norm(w)  # the optimal policy is invariant to scale; RL is not
@@ -212,26 +237,46 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
         def reward(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
             return feature_map(achieved_goal, desired_goal) @ w_unit
 
-        log(f"learn {method}: iteration {index}: training apprentice on w = {np.round(w_unit, 3).tolist()}")
+        # Warm start from the apprentice whose mu scores best under the new reward, w . mu_j.
+        start_from = max(apprentice_mus, key=lambda j: float(w @ apprentice_mus[j]), default=None)
+        if not config.apprentice.warm_start:
+            start_from = None
+        init = None if start_from is None else paths.iteration_dir(method, start_from) / "apprentice.zip"
+        origin = "from scratch" if start_from is None else f"warm from apprentice {start_from}"
+        log(f"learn {method}: iteration {index}: training {origin} on w = {np.round(w_unit, 3).tolist()}")
         seed = _apprentice_seed(run.seed, index)
-        model, metrics = train(settings, run.env_id, run.horizon, seed, Stream.APPRENTICE_TRAIN, reward_fn=reward)
+        model, metrics = train(
+            scratch if init is None else warm,
+            run.env_id,
+            run.horizon,
+            seed,
+            Stream.APPRENTICE_TRAIN,
+            reward_fn=reward,
+            init_from=init,
+        )
         folder = make_staging_dir(paths.iteration_dir(method, index))
         save_model(model, folder / "apprentice.zip")
         staging[index] = folder
-        return {**metrics, "seed": seed, "reward_w": w_unit.tolist()}
+        return {**metrics, "seed": seed, "reward_w": w_unit.tolist(), "warm_start_from": start_from}
 
     def estimate_mu(index: int) -> tuple[np.ndarray, np.ndarray]:
         if index == 0:
             policy: Any = UniformRandom(stream_rng(Stream.MU_ROLLOUTS, run.seed, salt=10**6))
         else:
             policy = SB3Policy.load(staging[index] / "apprentice.zip")
-        episodes = runner.run(policy, episode_seeds(Stream.MU_ROLLOUTS, run.seed, cfg.mu_episodes, salt=index))
+        episodes = runner.run(
+            policy, episode_seeds(Stream.MU_ROLLOUTS, run.seed, cfg.mu_episodes, salt=index)
+        )
         estimate = estimate_feature_expectations(features_of(episodes, feature_map), config.features.gamma)
         return estimate.mu, estimate.stderr
 
     def on_iteration(iteration: Iteration) -> None:
-        folder = staging.pop(iteration.index, None) or make_staging_dir(paths.iteration_dir(method, iteration.index))
+        folder = staging.pop(iteration.index, None) or make_staging_dir(
+            paths.iteration_dir(method, iteration.index)
+        )
         commit_iteration(folder, paths.iteration_dir(method, iteration.index), iteration)
+        if iteration.index >= 1:
+            apprentice_mus[iteration.index] = iteration.mu
         distance = np.linalg.norm(mu_expert - iteration.mu)
         log(f"learn {method}: iteration {iteration.index} done, ||mu_E - mu|| = {distance:.4f}")
 
@@ -294,3 +339,64 @@ def _history_record(method: str, config: Config, expert: dict[str, Any], result:
         "apprentice_env_steps": int(sum(it.metrics.get("timesteps", 0) for it in apprentices)),
         "wall_s": round(wall, 3),
     }
+
+
+def write_irl_summary(config: Config, paths: RunPaths) -> None:
+    """``irl/summary.json``: one line per configured method, written once all of them are learned."""
+    from irl.history import load_history
+
+    methods = list(config.irl.methods)
+    if not all(paths.history(m).exists() for m in methods):
+        return
+    if is_up_to_date([paths.irl_summary], [paths.history(m) for m in methods]):
+        return
+    summary = {}
+    for method in methods:
+        h = load_history(paths.history(method), method)
+        summary[method] = {
+            "apprentices": len(h["iterations"]) - 1,
+            "final_t": h["final_t"],
+            "stop_reason": h["stop_reason"],
+            "mixture_lambda": h["mixture"]["lambda"],
+            "mixture_relative_distance": h["mixture"]["relative_distance"],
+            "apprentice_env_steps": h["apprentice_env_steps"],
+            "wall_s": h["wall_s"],
+        }
+    write_json(paths.irl_summary, summary)
+
+
+def stage_io(config: Config, paths: RunPaths) -> dict[str, tuple[list[Path], list[Path]]]:
+    """(outputs, inputs) of every stage: a stage is up to date when no output is older than an input."""
+    methods = list(config.irl.methods)
+    histories = [paths.history(m) for m in methods]
+    expert_outputs = [paths.expert_metrics] + (
+        [] if config.expert.algo == "scripted" else [paths.expert_model]
+    )
+    return {
+        "expert": (expert_outputs, [paths.params("expert")]),
+        "demos": ([paths.demos], [paths.params("demos"), paths.expert_metrics]),
+        "features": ([paths.expert_features], [paths.params("features"), paths.demos]),
+        **{
+            f"learn {m}": ([paths.history(m)], [paths.params("learn"), paths.expert_features])
+            for m in methods
+        },
+        "evaluate": (
+            [paths.evaluation, paths.evaluation_paths],
+            [paths.params("evaluate"), paths.expert_metrics, *histories],
+        ),
+        "report": (
+            [paths.report_dir / "index.html", paths.report_dir / "report.md"],
+            [paths.params("report"), paths.evaluation, paths.evaluation_paths, *histories],
+        ),
+    }
+
+
+def stage_status(config: Config, paths: RunPaths) -> dict[str, str]:
+    """Each stage's state under the same freshness rule the stages use to skip."""
+    states = {}
+    for stage, (outputs, inputs) in stage_io(config, paths).items():
+        if not all(p.exists() for p in outputs):
+            states[stage] = "missing"
+        else:
+            states[stage] = "up to date" if is_up_to_date(outputs, inputs) else "stale (inputs changed)"
+    return states

@@ -49,7 +49,9 @@ def test_missing_config_file(tmp_path):
 
 
 def test_overrides_parse_toml_or_bare_words(write_config):
-    config = load_config(write_config(""), ["expert.algo=ddpg", "demos.episodes=7", "irl.methods=['projection']"])
+    config = load_config(
+        write_config(""), ["expert.algo=ddpg", "demos.episodes=7", "irl.methods=['projection']"]
+    )
     assert (config.expert.algo, config.demos.episodes, config.irl.methods) == ("ddpg", 7, ["projection"])
     with pytest.raises(UserError, match="section.key=value"):
         apply_override({}, "episodes=3")

@@ -76,7 +76,12 @@ def test_feature_expectations_discount_order_and_stderr():
 
 @pytest.mark.parametrize(
     ("phi", "gamma"),
-    [(np.zeros((0, 5, 2)), 0.9), (np.zeros((5, 2)), 0.9), (np.full((2, 3, 1), np.nan), 0.9), (np.zeros((2, 3, 1)), 1.0)],
+    [
+        (np.zeros((0, 5, 2)), 0.9),
+        (np.zeros((5, 2)), 0.9),
+        (np.full((2, 3, 1), np.nan), 0.9),
+        (np.zeros((2, 3, 1)), 1.0),
+    ],
 )
 def test_feature_expectations_reject_bad_input(phi, gamma):
     with pytest.raises(ValueError):

@@ -78,8 +78,12 @@ def _tabular_steps():
 def test_loop_recovers_the_expert_on_a_gridworld(method):
     train, estimate = _tabular_steps()
     result = run_irl(
-        method=method, mu_expert=MU_EXPERT, train_apprentice=train, estimate_mu=estimate,
-        epsilon=1e-2, max_iterations=30,
+        method=method,
+        mu_expert=MU_EXPERT,
+        train_apprentice=train,
+        estimate_mu=estimate,
+        epsilon=1e-2,
+        max_iterations=30,
     )
     assert result.stop_reason == "converged"
     assert result.final_t <= 1e-2
@@ -102,7 +106,11 @@ def test_loop_resumes_to_the_same_history(method):
         train2(it.index, it.w)  # the resumed run gets its finished apprentices back
     seen = []
     resumed = run_irl(
-        train_apprentice=train2, estimate_mu=estimate2, done=full.iterations[:3], on_iteration=seen.append, **kwargs
+        train_apprentice=train2,
+        estimate_mu=estimate2,
+        done=full.iterations[:3],
+        on_iteration=seen.append,
+        **kwargs,
     )
     assert [it.index for it in seen] == [3, 4]
     for a, b in zip(full.iterations, resumed.iterations, strict=True):
@@ -114,12 +122,21 @@ def test_loop_resumes_to_the_same_history(method):
 def test_budget_stops_the_loop_and_rejects_gaps():
     train, estimate = _tabular_steps()
     result = run_irl(
-        method="projection", mu_expert=MU_EXPERT, train_apprentice=train, estimate_mu=estimate,
-        epsilon=1e-12, max_iterations=1,
+        method="projection",
+        mu_expert=MU_EXPERT,
+        train_apprentice=train,
+        estimate_mu=estimate,
+        epsilon=1e-12,
+        max_iterations=1,
     )
     assert result.stop_reason == "max_iterations" and len(result.iterations) == 2
     with pytest.raises(ValueError, match="without gaps"):
         run_irl(
-            method="projection", mu_expert=MU_EXPERT, train_apprentice=train, estimate_mu=estimate,
-            epsilon=0.1, max_iterations=3, done=result.iterations[1:],
+            method="projection",
+            mu_expert=MU_EXPERT,
+            train_apprentice=train,
+            estimate_mu=estimate,
+            epsilon=0.1,
+            max_iterations=3,
+            done=result.iterations[1:],
         )

@@ -11,21 +11,36 @@ from features import get_feature_map
 from irl.errors import UserError
 
 TINY = dict(
-    timesteps=150, learning_rate=1e-3, batch_size=32, tau=0.05, gamma=0.95, net_arch=(16,), buffer_size=1000,
-    learning_starts=100, her_strategy="future", her_k=4, noise="gaussian", noise_sigma=0.1,
+    timesteps=150,
+    learning_rate=1e-3,
+    batch_size=32,
+    tau=0.05,
+    gamma=0.95,
+    net_arch=(16,),
+    buffer_size=1000,
+    learning_starts=100,
+    her_strategy="future",
+    her_k=4,
+    noise="gaussian",
+    noise_sigma=0.1,
 )
 
 
 @pytest.mark.parametrize(("algo", "noise"), [("td3", "gaussian"), ("ddpg", "ornstein-uhlenbeck")])
 def test_tiny_training_runs_saves_and_loads(tmp_path, algo, noise):
     settings = AgentSettings(algo=algo, **{**TINY, "noise": noise})
-    model, metrics = train(settings, "PandaReach-v3", 50, seed=0, stream=Stream.EXPERT_TRAIN, progress_bar=False)
+    model, metrics = train(
+        settings, "PandaReach-v3", 50, seed=0, stream=Stream.EXPERT_TRAIN, progress_bar=False
+    )
     assert metrics["timesteps"] == 150 and model.num_timesteps == 150
     path = tmp_path / "model.zip"
     save_model(model, path)
     policy = SB3Policy.load(path)
-    obs = {"observation": np.zeros((2, 6), np.float32), "achieved_goal": np.zeros((2, 3), np.float32),
-           "desired_goal": np.ones((2, 3), np.float32) * 0.1}
+    obs = {
+        "observation": np.zeros((2, 6), np.float32),
+        "achieved_goal": np.zeros((2, 3), np.float32),
+        "desired_goal": np.ones((2, 3), np.float32) * 0.1,
+    }
     np.testing.assert_allclose(policy(obs), SB3Policy(model)(obs), atol=1e-6)
 
 
@@ -43,8 +58,15 @@ def test_apprentice_never_sees_the_true_reward(monkeypatch):
 
     monkeypatch.setattr(experts.envs, "make_base_env", instrumented)
     settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 250})
-    model, _ = train(settings, "PandaReach-v3", 50, seed=0, stream=Stream.APPRENTICE_TRAIN,
-                     reward_fn=lambda ag, dg: phi(ag, dg) @ w, progress_bar=False)
+    model, _ = train(
+        settings,
+        "PandaReach-v3",
+        50,
+        seed=0,
+        stream=Stream.APPRENTICE_TRAIN,
+        reward_fn=lambda ag, dg: phi(ag, dg) @ w,
+        progress_bar=False,
+    )
     assert true_calls == []
     batch = model.replay_buffer.sample(256)  # HER relabels most of these goals
     next_obs = {k: v.numpy() for k, v in batch.next_observations.items()}

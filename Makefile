@@ -1,0 +1,94 @@
+# Apprenticeship-learning pipeline. Every stage is a real file target whose prerequisites are the
+# upstream artifact and the stage's own parameter file (runs/<name>/params/<stage>.toml), which
+# `irl configure` rewrites only when that stage's config sections change.
+SHELL := bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DELETE_ON_ERROR:
+.DEFAULT_GOAL := help
+MAKEFLAGS += --no-print-directory
+
+CONFIG ?= configs/reach.toml
+RUN ?= runs/$(basename $(notdir $(CONFIG)))
+PYTHON ?= python3
+VENV ?= .venv
+IRL := $(VENV)/bin/irl
+INSTALLED := $(VENV)/.installed
+
+P := $(RUN)/params
+PARAMS := $(P)/expert.toml $(P)/demos.toml $(P)/features.toml $(P)/learn.toml $(P)/evaluate.toml $(P)/report.toml
+EXPERT := $(RUN)/expert/metrics.json
+DEMOS := $(RUN)/demos.npz
+FEATURES := $(RUN)/expert_features.json
+LEARNED := $(RUN)/irl/summary.json
+EVALUATION := $(RUN)/evaluation.json
+REPORT := $(RUN)/report/index.html
+
+.PHONY: help install run expert demos features irl evaluate report status test test-all lint bench
+
+## help     : list the targets
+help:
+	@grep -E '^## ' $(MAKEFILE_LIST) | sed 's/^## /  make /'
+	@echo "  variables: CONFIG=$(CONFIG) RUN=$(RUN)"
+
+## install  : create $(VENV) and install the project with its dev tools (done on demand)
+install: $(INSTALLED)
+$(INSTALLED): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --upgrade pip
+	$(VENV)/bin/pip install --quiet -e '.[dev]'
+	touch $@
+
+$(PARAMS) &: $(CONFIG) | $(INSTALLED)
+	@$(IRL) configure --config $(CONFIG) --run-dir $(RUN)
+
+## run      : the whole pipeline on CONFIG into RUN, rebuilding only what is stale
+run: $(REPORT)
+	@$(IRL) status --run-dir $(RUN)
+
+## expert   : train (or script) the expert -> RUN/expert/
+expert: $(EXPERT)
+$(EXPERT): $(P)/expert.toml
+	$(IRL) expert --run-dir $(RUN)
+
+## demos    : roll the expert out -> RUN/demos.npz
+demos: $(DEMOS)
+$(DEMOS): $(P)/demos.toml $(EXPERT)
+	$(IRL) demos --run-dir $(RUN)
+
+## features : expert feature expectations -> RUN/expert_features.json
+features: $(FEATURES)
+$(FEATURES): $(P)/features.toml $(DEMOS)
+	$(IRL) features --run-dir $(RUN)
+
+## irl      : both IRL loops (resumable) -> RUN/irl/<method>/
+irl: $(LEARNED)
+$(LEARNED): $(P)/learn.toml $(FEATURES)
+	$(IRL) learn --run-dir $(RUN)
+
+## evaluate : score every policy on the true task -> RUN/evaluation.json
+evaluate: $(EVALUATION)
+$(EVALUATION): $(P)/evaluate.toml $(EXPERT) $(LEARNED)
+	$(IRL) evaluate --run-dir $(RUN)
+
+## report   : tables and figures -> RUN/report/index.html
+report: $(REPORT)
+$(REPORT): $(P)/report.toml $(EVALUATION)
+	$(IRL) report --run-dir $(RUN)
+
+## status   : which stages of RUN are up to date
+status: | $(INSTALLED)
+	@$(IRL) status --run-dir $(RUN)
+
+## test     : the fast test suite (what CI runs)
+test: | $(INSTALLED)
+	$(VENV)/bin/python -m pytest
+
+## test-all : the fast suite plus slow end-to-end checks
+test-all: | $(INSTALLED)
+	$(VENV)/bin/python -m pytest -m ''
+
+## lint     : ruff (lint and format) and mypy
+lint: | $(INSTALLED)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy

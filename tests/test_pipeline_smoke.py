@@ -1,0 +1,106 @@
+"""The whole pipeline on configs/smoke.toml, once, into a temporary folder."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from experts.demos import load_demos
+from irl.cli import main
+
+ARTIFACTS = [
+    "config.toml",
+    "expert/metrics.json",
+    "demos.npz",
+    "expert_features.json",
+    "irl/max-margin/history.json",
+    "irl/max-margin/iter_000/mu.json",
+    "irl/max-margin/iter_001/apprentice.zip",
+    "irl/projection/history.json",
+    "irl/projection/iter_001/w.json",
+    "irl/summary.json",
+    "evaluation.json",
+    "evaluation_paths.npz",
+    "report/index.html",
+    "report/report.md",
+    "report/margins.png",
+    "report/distance_success.png",
+    "report/weights.png",
+    "report/mu_components.png",
+    "report/paths.png",
+]
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    from tests.conftest import CONFIGS
+
+    run = tmp_path_factory.mktemp("smoke") / "run"
+    assert main(["pipeline", "--config", str(CONFIGS / "smoke.toml"), "--run-dir", str(run)]) == 0
+    return run
+
+
+def test_every_artifact_exists(smoke_run):
+    missing = [a for a in ARTIFACTS if not (smoke_run / a).is_file()]
+    assert not missing
+    assert not list(smoke_run.rglob("*.tmp")), "no temporary file may be left behind"
+
+
+def test_artifacts_are_consistent(smoke_run):
+    demos = load_demos(smoke_run / "demos.npz", env_id="PandaReach-v3", horizon=50)
+    assert len(demos) == 16
+    features = json.loads((smoke_run / "expert_features.json").read_text())
+    assert features["feature_map"] == "reach_rbf" and features["components"][0] == "success"
+    assert all(0 <= m <= 1 for m in features["mu"])
+    for method in ("max-margin", "projection"):
+        history = json.loads((smoke_run / f"irl/{method}/history.json").read_text())
+        assert history["method"] == method
+        assert [it["index"] for it in history["iterations"]] == [0, 1, 2]  # smoke: 2 apprentices
+        lam = np.array(history["mixture"]["lambda"])
+        assert np.all(lam >= 0) and lam.sum() == pytest.approx(1.0)
+    evaluation = json.loads((smoke_run / "evaluation.json").read_text())
+    policies = evaluation["policies"]
+    assert {"expert", "random", "max-margin/mixture", "projection/apprentice_2"} <= set(policies)
+    assert policies["expert"]["success_rate"] >= 0.95  # the scripted expert
+    assert policies["expert"]["normalised_success_rate"] == pytest.approx(1.0)
+    assert policies["random"]["normalised_mean_return"] == pytest.approx(0.0)
+    for entry in policies.values():
+        lo, hi = entry["success_ci95"]
+        assert 0 <= lo <= entry["success_rate"] <= hi <= 1
+
+
+def test_report_table_lists_every_policy(smoke_run):
+    evaluation = json.loads((smoke_run / "evaluation.json").read_text())
+    markdown = (smoke_run / "report/report.md").read_text()
+    html = (smoke_run / "report/index.html").read_text()
+    rows = [line for line in markdown.splitlines() if line.startswith("| ")]
+    assert rows[0].startswith("| policy | success (95% CI) | return (95% CI) | norm. success")
+    assert [r.split(" | ")[0][2:] for r in rows[1:]] == list(evaluation["policies"])
+    expert_row = next(r for r in rows if r.startswith("| expert |"))
+    assert re.search(r"\| 1\.000 \(0\.\d{3}-1\.000\) \|", expert_row)
+    assert html.count("data:image/png;base64,") == 5 and "<table>" in html
+    assert "stable-baselines3 2.9.2" in markdown and "[irl]" in markdown
+
+
+def test_rerun_is_a_no_op_and_an_irl_edit_reruns_only_what_follows(smoke_run, capsys):
+    capsys.readouterr()
+    assert main(["pipeline", "--run-dir", str(smoke_run)]) == 0
+    err = capsys.readouterr().err
+    for stage in (
+        "expert",
+        "demos",
+        "features",
+        "learn max-margin",
+        "learn projection",
+        "evaluate",
+        "report",
+    ):
+        assert f"{stage}: up to date" in err
+    before = {a: (smoke_run / a).stat().st_mtime_ns for a in ARTIFACTS}
+    assert main(["pipeline", "--run-dir", str(smoke_run), "--set", "irl.max_iterations=1"]) == 0
+    changed = {
+        a for a in ARTIFACTS if (smoke_run / a).exists() and (smoke_run / a).stat().st_mtime_ns != before[a]
+    }
+    assert {"expert/metrics.json", "demos.npz", "expert_features.json"}.isdisjoint(changed)
+    assert {"irl/max-margin/history.json", "evaluation.json", "report/index.html"} <= changed
