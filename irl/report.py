@@ -6,19 +6,18 @@ import importlib.metadata
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure  # the object API needs no GUI backend and keeps no global state
+from matplotlib.patches import Circle
+from matplotlib.ticker import MaxNLocator
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from irl.artifacts import atomic_path, write_text  # noqa: E402
-from irl.config import Config  # noqa: E402
-from irl.errors import UserError  # noqa: E402
-from irl.history import load_history  # noqa: E402
-from irl.rundir import RunPaths  # noqa: E402
-from irl.scoring import load_evaluation  # noqa: E402
-from irl.stages import Log, skip_if_up_to_date  # noqa: E402
+from irl.artifacts import atomic_path, write_text
+from irl.config import Config
+from irl.errors import UserError
+from irl.history import load_history
+from irl.rundir import RunPaths
+from irl.scoring import load_evaluation
+from irl.stages import Log, skip_if_up_to_date
 
 LIBRARIES = (
     "torch",
@@ -70,14 +69,18 @@ def markdown_table(rows: list[list[str]]) -> str:
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
+def _subplots(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (6, 4), **kwargs: Any) -> Any:
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
+
+
 def _save(fig: Any, path: Path) -> None:
     with atomic_path(path) as tmp, open(tmp, "wb") as handle:
         fig.savefig(handle, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
 
 
 def plot_margins(histories: dict[str, dict], path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = _subplots(figsize=(6, 4))
     for method, h in histories.items():
         its = [it for it in h["iterations"] if it["t"] is not None]
         xs = [it["index"] for it in its] + [len(h["iterations"])]
@@ -86,12 +89,13 @@ def plot_margins(histories: dict[str, dict], path: Path) -> None:
     ax.axhline(any_h["noise_floor"], color="grey", ls="--", label="noise floor of mu_E (||stderr||)")
     ax.axhline(any_h["epsilon"], color="black", ls=":", label="epsilon")
     ax.set(xlabel="iteration i", ylabel="margin t^(i)", title="Margin t per iteration", yscale="log")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend()
     _save(fig, path)
 
 
 def plot_distance_and_success(histories: dict[str, dict], evaluation: dict, path: Path) -> None:
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (left, right) = _subplots(1, 2, figsize=(11, 4))
     for method, h in histories.items():
         its = h["iterations"]
         left.plot(
@@ -112,13 +116,14 @@ def plot_distance_and_success(histories: dict[str, dict], evaluation: dict, path
         ylim=(-0.05, 1.05),
         title="True success of each apprentice",
     )
-    left.legend()
-    right.legend()
+    for ax in (left, right):
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.legend()
     _save(fig, path)
 
 
 def plot_weights(histories: dict[str, dict], path: Path) -> None:
-    fig, axes = plt.subplots(1, len(histories), figsize=(6 * len(histories), 4), squeeze=False)
+    fig, axes = _subplots(1, len(histories), figsize=(6 * len(histories), 4), squeeze=False)
     for ax, (method, h) in zip(axes[0], histories.items(), strict=True):
         its = [it for it in h["iterations"] if it["w"] is not None]
         names, width = h["components"], 0.8 / max(1, len(its))
@@ -137,7 +142,7 @@ def plot_mu_components(histories: dict[str, dict], evaluation: dict, path: Path)
     bars = {"mu_E (demonstrations)": evaluation["mu_expert_demos"]}
     for method in histories:
         bars[f"{method} mixture (evaluated)"] = evaluation["policies"][f"{method}/mixture"]["mu"]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = _subplots(figsize=(7, 4))
     width = 0.8 / len(bars)
     for j, (label, mu) in enumerate(bars.items()):
         ax.bar(np.arange(len(names)) + j * width, mu, width, label=label)
@@ -159,7 +164,7 @@ def chosen_policies(histories: dict[str, dict]) -> list[str]:
 def plot_paths(paths_file: Path, names: list[str], threshold: float, path: Path) -> None:
     with np.load(paths_file) as data:
         arrays = {k: data[k] for k in data.files}
-    fig, axes = plt.subplots(2, len(names), figsize=(4 * len(names), 7.5), squeeze=False)
+    fig, axes = _subplots(2, len(names), figsize=(4 * len(names), 8.5), squeeze=False)
     for col, name in enumerate(names):
         achieved, goals = arrays[f"{name}/achieved_goal"], arrays[f"{name}/desired_goal"]
         for row, (a, b, label) in enumerate(((0, 1, "top view (x, y)"), (0, 2, "side view (x, z)"))):
@@ -168,11 +173,12 @@ def plot_paths(paths_file: Path, names: list[str], threshold: float, path: Path)
                 line = ax.plot(achieved[e, :, a], achieved[e, :, b], marker=".", ms=3, lw=1)[0]
                 ax.plot(*achieved[e, 0, [a, b]], "o", color=line.get_color(), mfc="none")
                 ax.plot(*goals[e, [a, b]], "*", color=line.get_color(), ms=14, mec="black")
-                ax.add_patch(plt.Circle(goals[e, [a, b]], threshold, color=line.get_color(), alpha=0.15))
+                ax.add_patch(Circle(goals[e, [a, b]], threshold, color=line.get_color(), alpha=0.15))
             ax.set(
                 title=f"{name}\n{label}", xlabel="xyz"[a] + " (m)", ylabel="xyz"[b] + " (m)", aspect="equal"
             )
     fig.suptitle("End-effector paths (o start, * goal, disc = 5 cm success radius)")
+    fig.tight_layout()
     _save(fig, path)
 
 

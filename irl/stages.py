@@ -293,7 +293,9 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
     )
     runner.close()
     write_json(history_path, _history_record(method, config, expert, result, time.perf_counter() - start))
-    log(f"learn {method}: {result.stop_reason} with t = {result.final_t:.4f} -> {history_path}")
+    noise_floor = float(expert["noise_floor"])
+    caveat = f" (below the noise floor {noise_floor:.4f} of mu_E)" if result.final_t <= noise_floor else ""
+    log(f"learn {method}: {result.stop_reason} with t = {result.final_t:.4f}{caveat} -> {history_path}")
 
 
 def _history_record(method: str, config: Config, expert: dict[str, Any], result: Any, wall: float) -> dict:
