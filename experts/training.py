@@ -42,7 +42,8 @@ class AgentSettings:
     noise_sigma: float
 
 
-def _action_noise(settings: AgentSettings, action_dim: int) -> Any:
+def _action_noise(settings: AgentSettings, action_space: Any) -> Any:
+    action_dim = action_space.shape[0]
     mean, sigma = np.zeros(action_dim), settings.noise_sigma * np.ones(action_dim)
     if settings.noise == "gaussian":
         return NormalActionNoise(mean, sigma)
@@ -67,7 +68,7 @@ def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
         gamma=settings.gamma,
         train_freq=1,
         gradient_steps=1,
-        action_noise=_action_noise(settings, env.action_space.shape[0]),
+        action_noise=_action_noise(settings, env.action_space),
         replay_buffer_class=HerReplayBuffer,
         replay_buffer_kwargs={
             "n_sampled_goal": settings.her_k,
@@ -117,7 +118,7 @@ def train(
         torch.set_num_threads(1)
         model = ALGORITHMS[settings.algo].load(init_from, env=env, device="cpu")
         model.set_random_seed(seed)
-        model.action_noise = _action_noise(settings, env.action_space.shape[0])
+        model.action_noise = _action_noise(settings, env.action_space)
     if progress_bar is None:
         progress_bar = sys.stderr.isatty()
     start = time.perf_counter()
