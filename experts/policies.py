@@ -1,7 +1,7 @@
 """Policies as batched, deterministic callables: obs dict of (n, dim) arrays -> actions (n, 3)."""
 
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -43,10 +43,11 @@ class SB3Policy:
         self.model = model
 
     @classmethod
-    def load(cls, path: Path) -> "SB3Policy":
+    def load(cls, path: Path, like: Any = None) -> "SB3Policy":
+        """Load ``path``; with ``like`` (an env) its spaces must match the model's."""
         from experts.training import load_model
 
-        return cls(load_model(path))
+        return cls(load_model(path, like))
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         actions, _ = self.model.predict(obs, deterministic=True)

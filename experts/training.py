@@ -18,7 +18,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from experts.envs import make_env
 from experts.seeding import Stream
-from irl.errors import UserError
+from irl.errors import NumericalError, UserError
 
 ALGORITHMS: dict[str, type[TD3]] = {"td3": TD3, "ddpg": DDPG}  # DDPG subclasses TD3
 
@@ -125,11 +125,31 @@ def train(
     model.learn(total_timesteps=settings.timesteps, progress_bar=progress_bar)
     wall = time.perf_counter() - start
     env.close()
+    if not all(torch.isfinite(p).all() for p in model.policy.parameters()):
+        raise NumericalError(
+            f"{settings.algo.upper()} training diverged (non-finite network weights); lower learning_rate"
+        )
     return model, {"algo": settings.algo, "timesteps": settings.timesteps, "train_wall_s": round(wall, 3)}
 
 
-def load_model(path: Path) -> BaseAlgorithm:
-    """Load a saved TD3/DDPG model; a missing or unreadable file is a :class:`UserError`."""
+def load_model(path: Path, like: Any = None) -> BaseAlgorithm:
+    """Load a saved TD3/DDPG model; a missing or unreadable file is a :class:`UserError`.
+
+    With ``like`` (an env), the model's observation and action spaces must match that env's.
+    """
+    model = _load_any(path)
+    if like is not None:
+        for kind in ("observation_space", "action_space"):
+            if getattr(model, kind) != getattr(like, kind):
+                expected, found = getattr(like, kind), getattr(model, kind)
+                raise UserError(
+                    f"model file {path} has {kind} {found}, this run's env has {expected}; "
+                    "retrain it with --force"
+                )
+    return model
+
+
+def _load_any(path: Path) -> BaseAlgorithm:
     if not path.is_file():
         raise UserError(f"model file {path} does not exist; run the stage that trains it first")
     # Acting needs no replay buffer; HER's would demand an env, so load with a tiny plain one.

@@ -3,7 +3,7 @@
 The maths here depends on numpy and cvxpy only; SB3 is wired in by :mod:`irl.stages`.
 """
 
-from irl.errors import SolverError, UserError
+from irl.errors import NumericalError, SolverError, UserError
 from irl.loop import METHODS, Iteration, LoopResult, run_irl
 from irl.max_margin import max_margin_weights
 from irl.mixture import mixture_weights
@@ -13,6 +13,7 @@ __all__ = [
     "METHODS",
     "Iteration",
     "LoopResult",
+    "NumericalError",
     "SolverError",
     "UserError",
     "max_margin_weights",

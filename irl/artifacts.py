@@ -1,5 +1,6 @@
 """Atomic artifact writes and the freshness rule that lets finished stages be skipped."""
 
+import errno
 import json
 import os
 import shutil
@@ -20,8 +21,8 @@ os.umask(_UMASK)
 def _ensure_dir(path: Path) -> None:
     try:
         path.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise UserError(f"{path} exists and is not a directory; choose another --run-dir") from None
+    except (FileExistsError, NotADirectoryError):
+        raise UserError(f"{path} or a folder above it is not a directory; choose another --run-dir") from None
     except PermissionError:
         raise UserError(f"cannot create {path}: permission denied; choose a writable --run-dir") from None
 
@@ -41,14 +42,17 @@ def atomic_path(path: Path) -> Iterator[Path]:
         raise
 
 
+def _write_error(path: Path, exc: OSError) -> UserError:
+    advice = "free some space" if exc.errno == errno.ENOSPC else "choose another --run-dir"
+    return UserError(f"cannot write {path}: {exc.strerror}; {advice}")
+
+
 def write_text(path: Path, text: str) -> None:
     try:
         with atomic_path(path) as tmp:
             tmp.write_text(text, encoding="utf-8")
     except OSError as exc:
-        raise UserError(
-            f"cannot write {path}: {exc.strerror}; free space or choose another --run-dir"
-        ) from exc
+        raise _write_error(path, exc) from exc
 
 
 def write_json(path: Path, data: Any) -> None:
@@ -68,9 +72,7 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
         with atomic_path(path) as tmp, open(tmp, "wb") as handle:
             np.savez_compressed(handle, **arrays)  # type: ignore[arg-type]
     except OSError as exc:
-        raise UserError(
-            f"cannot write {path}: {exc.strerror}; free space or choose another --run-dir"
-        ) from exc
+        raise _write_error(path, exc) from exc
 
 
 def read_json(path: Path, what: str, stage: str) -> Any:

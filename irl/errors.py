@@ -10,3 +10,7 @@ class UserError(Exception):
 
 class SolverError(UserError):
     """A convex program did not reach an optimal status."""
+
+
+class NumericalError(UserError):
+    """Non-finite numbers where the maths needs finite ones: a diverged apprentice or a NaN weight."""

@@ -10,6 +10,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from irl.errors import NumericalError
 from irl.max_margin import max_margin_weights
 from irl.projection import projection_weights
 
@@ -89,6 +90,10 @@ def run_irl(
         raise ValueError("finished iterations must be numbered 0, 1, 2, ... without gaps")
     if not iterations:
         mu, stderr = estimate_mu(0)
+        if not np.all(np.isfinite(mu)):
+            raise NumericalError(
+                "the random policy's feature expectations are not finite; check the feature map"
+            )
         iterations.append(Iteration(index=0, w=None, t=None, mu=mu, mu_stderr=stderr))
         on_iteration(iterations[0])
 
@@ -100,10 +105,17 @@ def run_irl(
         if len(iterations) > max_iterations:
             return LoopResult(tuple(iterations), w, t, "max_iterations")
         if not np.all(np.isfinite(w)):
-            raise ValueError(f"{method} produced non-finite reward weights {w}")
+            raise NumericalError(
+                f"{method} produced non-finite reward weights {w}; finished iterations are kept"
+            )
         index = len(iterations)
         metrics = train_apprentice(index, w)
         mu, stderr = estimate_mu(index)
+        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(stderr))):
+            raise NumericalError(
+                f"apprentice {index} has non-finite feature expectations (its training diverged); "
+                "finished iterations are kept; lower the apprentice learning_rate and rerun"
+            )
         iteration = Iteration(index=index, w=w, t=t, mu=mu, mu_stderr=stderr, metrics=metrics)
         iterations.append(iteration)
         on_iteration(iteration)

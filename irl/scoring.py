@@ -74,7 +74,7 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
     score(
         "expert",
         "expert",
-        runner.run(expert_policy(config, paths), seeds),
+        runner.run(expert_policy(config, paths, runner.envs[0]), seeds),
         expert_metrics.get("timesteps", 0),
     )
     random_policy = UniformRandom(stream_rng(Stream.EVALUATION, run.seed, salt=10**6))
@@ -84,7 +84,7 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
         policies, steps = {}, {}
         for it in history["iterations"][1:]:
             model_path = paths.iteration_dir(method, it["index"]) / "apprentice.zip"
-            policies[it["index"]] = SB3Policy.load(model_path)
+            policies[it["index"]] = SB3Policy.load(model_path, runner.envs[0])
             steps[it["index"]] = it["metrics"].get("timesteps", 0)
             score(
                 f"{method}/apprentice_{it['index']}",

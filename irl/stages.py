@@ -66,14 +66,15 @@ def _agent_settings(section: AgentConfig, gamma: float) -> Any:
     )
 
 
-def expert_policy(config: Config, paths: RunPaths) -> Any:
-    """The expert as a batched policy: the scripted controller or the trained SB3 model."""
+def expert_policy(config: Config, paths: RunPaths, like: Any) -> Any:
+    """The expert as a batched policy: the scripted controller or the trained SB3 model (checked
+    against the spaces of ``like``, an env of this run)."""
     from experts.policies import SB3Policy, ScriptedReacher
 
     metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
     if metrics.get("algo") == "scripted":
         return ScriptedReacher(config.expert.scripted_gain)
-    return SB3Policy.load(paths.expert_model)
+    return SB3Policy.load(paths.expert_model, like)
 
 
 def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
@@ -131,7 +132,8 @@ def run_demos(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     run = config.run
     runner = RolloutRunner(run.env_id, run.horizon)
     episodes = runner.run(
-        expert_policy(config, paths), episode_seeds(Stream.DEMOS, run.seed, config.demos.episodes)
+        expert_policy(config, paths, runner.envs[0]),
+        episode_seeds(Stream.DEMOS, run.seed, config.demos.episodes),
     )
     runner.close()
     save_demos(paths.demos, episodes, env_id=run.env_id, seed=run.seed)
@@ -263,7 +265,7 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
         if index == 0:
             policy: Any = UniformRandom(stream_rng(Stream.MU_ROLLOUTS, run.seed, salt=10**6))
         else:
-            policy = SB3Policy.load(staging[index] / "apprentice.zip")
+            policy = SB3Policy.load(staging[index] / "apprentice.zip", runner.envs[0])
         episodes = runner.run(
             policy, episode_seeds(Stream.MU_ROLLOUTS, run.seed, cfg.mu_episodes, salt=index)
         )
