@@ -1,5 +1,7 @@
 """Policies as batched, deterministic callables: obs dict of (n, dim) arrays -> actions (n, 3)."""
 
+import functools
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -52,3 +54,42 @@ class SB3Policy:
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         actions, _ = self.model.predict(obs, deterministic=True)
         return np.asarray(actions, dtype=np.float32)
+
+
+# Picklable recipes for policies, so worker processes can build their own copy. ``build(chunk)`` is
+# called once per chunk of episodes; a random policy draws from a generator seeded by the chunk, so
+# results do not depend on how many processes share the work.
+
+
+@dataclass(frozen=True)
+class Scripted:
+    gain: float = 1.0
+
+    def build(self, chunk: int, like: Any = None) -> Policy:
+        return ScriptedReacher(self.gain)
+
+
+@dataclass(frozen=True)
+class Random:
+    seed: tuple[int, ...]
+
+    def build(self, chunk: int, like: Any = None) -> Policy:
+        return UniformRandom(np.random.default_rng([*self.seed, chunk]))
+
+
+@dataclass(frozen=True)
+class Saved:
+    """A saved SB3 model, checked against the spaces of ``like`` (an env) when built."""
+
+    path: Path
+
+    def build(self, chunk: int, like: Any = None) -> Policy:
+        return _cached_model(self.path, self.path.stat().st_mtime_ns if self.path.exists() else 0, like)
+
+
+PolicySpec = Scripted | Random | Saved
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_model(path: Path, mtime_ns: int, like: Any) -> SB3Policy:
+    return SB3Policy.load(path, like)

@@ -1,11 +1,14 @@
 """Rolling policies out for exactly T steps on chosen reset seeds, many envs in lockstep."""
 
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from experts.envs import TRUE_REWARD, TRUE_SUCCESS, make_env
-from experts.policies import Policy
+from experts.policies import PolicySpec
 from experts.seeding import Stream
 
 
@@ -68,10 +71,10 @@ class Episodes:
         return Episodes(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in fields})
 
 
-class RolloutRunner:
-    """Keeps ``n_envs`` envs alive and rolls policies out on them in lockstep, with batched inference."""
+class _LockstepEnvs:
+    """``n_envs`` envs of one process, stepped in lockstep with batched policy inference."""
 
-    def __init__(self, env_id: str, horizon: int, n_envs: int = 8) -> None:
+    def __init__(self, env_id: str, horizon: int, n_envs: int) -> None:
         self.horizon = horizon
         self.envs = [
             make_env(env_id, horizon=horizon, stream=Stream.EVALUATION, seed=i) for i in range(n_envs)
@@ -81,14 +84,8 @@ class RolloutRunner:
         for env in self.envs:
             env.close()
 
-    def run(self, policy: Policy, seeds: np.ndarray) -> Episodes:
-        """Roll ``policy`` out once per reset seed in ``seeds``."""
-        n = len(self.envs)
-        return Episodes.concatenate(
-            [self._run_batch(policy, seeds[i : i + n]) for i in range(0, len(seeds), n)]
-        )
-
-    def _run_batch(self, policy: Policy, seeds: np.ndarray) -> Episodes:
+    def run_chunk(self, spec: PolicySpec, seeds: np.ndarray, chunk: int) -> Episodes:
+        policy = spec.build(chunk, like=self.envs[0])
         envs, T = self.envs[: len(seeds)], self.horizon
         frames = [env.reset(seed=int(s))[0] for env, s in zip(envs, seeds, strict=True)]
         obs = {k: [np.stack([f[k] for f in frames])] for k in frames[0]}
@@ -111,3 +108,62 @@ class RolloutRunner:
             success=np.asarray(successes, dtype=bool).T,
             seeds=np.asarray(seeds, dtype=np.int64),
         )
+
+
+_WORKER: _LockstepEnvs | None = None
+
+
+def _start_worker(env_id: str, horizon: int, n_envs: int) -> None:
+    global _WORKER
+    torch.set_num_threads(1)
+    _WORKER = _LockstepEnvs(env_id, horizon, n_envs)
+
+
+def _worker_chunk(spec: PolicySpec, seeds: np.ndarray, chunk: int) -> Episodes:
+    assert _WORKER is not None, "worker process was not initialised"
+    return _WORKER.run_chunk(spec, seeds, chunk)
+
+
+class RolloutRunner:
+    """Rolls policies out for exactly T steps on given reset seeds: the feature-expectation estimator.
+
+    Episodes are cut into chunks of ``n_envs``; each chunk runs in lockstep on ``n_envs`` envs with one
+    batched policy call per step. With ``workers > 1`` the chunks are spread over that many processes,
+    each with its own envs. Results depend only on the seeds and the policy, not on ``workers``.
+    """
+
+    def __init__(self, env_id: str, horizon: int, n_envs: int = 8, workers: int = 1) -> None:
+        self.env_id, self.horizon, self.n_envs, self.workers = env_id, horizon, n_envs, workers
+        self._local: _LockstepEnvs | None = None
+        self._pool: ProcessPoolExecutor | None = None
+
+    def close(self) -> None:
+        if self._local is not None:
+            self._local.close()
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+        self._local = self._pool = None
+
+    def __enter__(self) -> "RolloutRunner":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def run(self, spec: PolicySpec, seeds: np.ndarray) -> Episodes:
+        """Roll the policy ``spec`` describes out once per reset seed in ``seeds``."""
+        chunks = [seeds[i : i + self.n_envs] for i in range(0, len(seeds), self.n_envs)]
+        if self.workers <= 1:
+            if self._local is None:
+                self._local = _LockstepEnvs(self.env_id, self.horizon, self.n_envs)
+            parts = [self._local.run_chunk(spec, c, i) for i, c in enumerate(chunks)]
+        else:
+            if self._pool is None:
+                self._pool = ProcessPoolExecutor(
+                    self.workers,
+                    mp_context=multiprocessing.get_context("spawn"),
+                    initializer=_start_worker,
+                    initargs=(self.env_id, self.horizon, self.n_envs),
+                )
+            parts = list(self._pool.map(_worker_chunk, [spec] * len(chunks), chunks, range(len(chunks))))
+        return Episodes.concatenate(parts)

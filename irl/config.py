@@ -54,6 +54,13 @@ class RunConfig:
 
 
 @dataclass
+class ComputeConfig:
+    """[compute]: how the work is spread; changing it never changes a result, so no stage reruns."""
+
+    workers: int = _positive_int(2, "processes that share rollouts (feature expectations, evaluation)")
+
+
+@dataclass
 class AgentConfig:
     """Hyperparameters of an SB3 off-policy learner with HER (shared by expert and apprentice)."""
 
@@ -118,13 +125,14 @@ class IrlConfig:
 class ApprenticeConfig(AgentConfig):
     """[apprentice]: the RL step inside the loop; its discount is [features].gamma."""
 
+    timesteps: int = _positive_int(2500, "env steps of an apprentice trained from scratch")
     warm_start: bool = _spec(
         True,
         "true or false",
         lambda v: True,
         "start apprentice i >= 2 from the earlier apprentice scoring best under w^(i), with a fresh buffer",
     )
-    warm_start_timesteps: int = _positive_int(2500, "env steps of a warm-started apprentice")
+    warm_start_timesteps: int = _positive_int(1000, "env steps of a warm-started apprentice")
 
 
 @dataclass
@@ -144,6 +152,7 @@ class ReportConfig:
 @dataclass
 class Config:
     run: RunConfig = field(default_factory=RunConfig)
+    compute: ComputeConfig = field(default_factory=ComputeConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
     demos: DemosConfig = field(default_factory=DemosConfig)
     features: FeaturesConfig = field(default_factory=FeaturesConfig)

@@ -13,7 +13,15 @@ from irl.errors import UserError
 from irl.evaluation import summarise_true_task
 from irl.history import load_history
 from irl.rundir import RunPaths
-from irl.stages import Log, expert_policy, features_of, load_expert_features, require, skip_if_up_to_date
+from irl.stages import (
+    Log,
+    expert_policy,
+    features_of,
+    load_expert_features,
+    require,
+    rollout_runner,
+    skip_if_up_to_date,
+)
 from irl.stats import normalised
 
 
@@ -35,8 +43,7 @@ def _mixture_episodes(runner: Any, policies: list[Any], lam: np.ndarray, seeds: 
 
 def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     """Score expert, random, every apprentice and each mixture into ``evaluation.json``."""
-    from experts.policies import SB3Policy, UniformRandom
-    from experts.rollouts import RolloutRunner
+    from experts.policies import Random, Saved
     from experts.seeding import Stream, episode_seeds, stream_rng
 
     methods = list(config.irl.methods)
@@ -51,68 +58,72 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
     feature_map = get_feature_map(config.features.map)
     expert_metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
     seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
-    runner = RolloutRunner(run.env_id, run.horizon)
-    scored: dict[str, Any] = {}
-    path_arrays: dict[str, np.ndarray] = {}
+    runner = rollout_runner(config)
+    try:
+        scored: dict[str, Any] = {}
+        path_arrays: dict[str, np.ndarray] = {}
 
-    def score(name: str, kind: str, episodes: Any, train_steps: int, **extra: Any) -> None:
-        estimate = estimate_feature_expectations(features_of(episodes, feature_map), config.features.gamma)
-        scored[name] = {
-            "kind": kind,
-            **summarise_true_task(episodes.final_success, episodes.returns),
-            "mu": estimate.mu.tolist(),
-            "mu_distance": float(np.linalg.norm(estimate.mu - mu_expert)),
-            "train_env_steps": int(train_steps),
-            **extra,
-        }
-        keep = config.report.path_episodes
-        path_arrays[f"{name}/achieved_goal"] = episodes.achieved_goal[:keep].astype(np.float32)
-        path_arrays[f"{name}/desired_goal"] = episodes.desired_goal[:keep, 0].astype(np.float32)
-        entry = scored[name]
-        log(f"evaluate: {name}: success {entry['success_rate']:.3f}, return {entry['mean_return']:.2f}")
+        def score(name: str, kind: str, episodes: Any, train_steps: int, **extra: Any) -> None:
+            estimate = estimate_feature_expectations(
+                features_of(episodes, feature_map), config.features.gamma
+            )
+            scored[name] = {
+                "kind": kind,
+                **summarise_true_task(episodes.final_success, episodes.returns),
+                "mu": estimate.mu.tolist(),
+                "mu_distance": float(np.linalg.norm(estimate.mu - mu_expert)),
+                "train_env_steps": int(train_steps),
+                **extra,
+            }
+            keep = config.report.path_episodes
+            path_arrays[f"{name}/achieved_goal"] = episodes.achieved_goal[:keep].astype(np.float32)
+            path_arrays[f"{name}/desired_goal"] = episodes.desired_goal[:keep, 0].astype(np.float32)
+            entry = scored[name]
+            log(f"evaluate: {name}: success {entry['success_rate']:.3f}, return {entry['mean_return']:.2f}")
 
-    score(
-        "expert",
-        "expert",
-        runner.run(expert_policy(config, paths, runner.envs[0]), seeds),
-        expert_metrics.get("timesteps", 0),
-    )
-    random_policy = UniformRandom(stream_rng(Stream.EVALUATION, run.seed, salt=10**6))
-    score("random", "random", runner.run(random_policy, seeds), 0)
-    for method in methods:
-        history = load_history(paths.history(method), method)
-        policies, steps = {}, {}
-        for it in history["iterations"][1:]:
-            model_path = paths.iteration_dir(method, it["index"]) / "apprentice.zip"
-            policies[it["index"]] = SB3Policy.load(model_path, runner.envs[0])
-            steps[it["index"]] = it["metrics"].get("timesteps", 0)
-            score(
-                f"{method}/apprentice_{it['index']}",
-                "apprentice",
-                runner.run(policies[it["index"]], seeds),
-                steps[it["index"]],
-                method=method,
-                iteration=it["index"],
-                t=it["t"],
-            )
-        mixture = history["mixture"]
-        if not all(i in policies for i in mixture["indices"]):
-            raise UserError(
-                f"{paths.history(method)}: its mixture names policies without a model; rerun learn"
-            )
-        lam = np.asarray(mixture["lambda"])
-        rng = stream_rng(Stream.EVALUATION, run.seed, salt=1 + methods.index(method))
-        episodes = _mixture_episodes(runner, [policies[i] for i in mixture["indices"]], lam, seeds, rng)
         score(
-            f"{method}/mixture",
-            "mixture",
-            episodes,
-            sum(steps.values()),
-            method=method,
-            lam=lam.tolist(),
-            indices=mixture["indices"],
+            "expert",
+            "expert",
+            runner.run(expert_policy(config, paths), seeds),
+            expert_metrics.get("timesteps", 0),
         )
-    runner.close()
+        random_policy = Random((run.seed, Stream.EVALUATION))
+        score("random", "random", runner.run(random_policy, seeds), 0)
+        for method in methods:
+            history = load_history(paths.history(method), method)
+            policies, steps = {}, {}
+            for it in history["iterations"][1:]:
+                model_path = paths.iteration_dir(method, it["index"]) / "apprentice.zip"
+                policies[it["index"]] = Saved(model_path)
+                steps[it["index"]] = it["metrics"].get("timesteps", 0)
+                score(
+                    f"{method}/apprentice_{it['index']}",
+                    "apprentice",
+                    runner.run(policies[it["index"]], seeds),
+                    steps[it["index"]],
+                    method=method,
+                    iteration=it["index"],
+                    t=it["t"],
+                )
+            mixture = history["mixture"]
+            if not all(i in policies for i in mixture["indices"]):
+                raise UserError(
+                    f"{paths.history(method)}: its mixture names policies without a model; rerun learn"
+                )
+            lam = np.asarray(mixture["lambda"])
+            rng = stream_rng(Stream.EVALUATION, run.seed, salt=1 + methods.index(method))
+            episodes = _mixture_episodes(runner, [policies[i] for i in mixture["indices"]], lam, seeds, rng)
+            score(
+                f"{method}/mixture",
+                "mixture",
+                episodes,
+                sum(steps.values()),
+                method=method,
+                lam=lam.tolist(),
+                indices=mixture["indices"],
+            )
+    finally:
+        runner.close()
     _add_normalised_scores(scored)
     write_npz(paths.evaluation_paths, path_arrays)
     write_json(

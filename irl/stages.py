@@ -66,21 +66,25 @@ def _agent_settings(section: AgentConfig, gamma: float) -> Any:
     )
 
 
-def expert_policy(config: Config, paths: RunPaths, like: Any) -> Any:
-    """The expert as a batched policy: the scripted controller or the trained SB3 model (checked
-    against the spaces of ``like``, an env of this run)."""
-    from experts.policies import SB3Policy, ScriptedReacher
+def expert_policy(config: Config, paths: RunPaths) -> Any:
+    """The expert as a policy spec: the scripted controller or the trained SB3 model."""
+    from experts.policies import Saved, Scripted
 
     metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
     if metrics.get("algo") == "scripted":
-        return ScriptedReacher(config.expert.scripted_gain)
-    return SB3Policy.load(paths.expert_model, like)
+        return Scripted(config.expert.scripted_gain)
+    return Saved(paths.expert_model)
+
+
+def rollout_runner(config: Config) -> Any:
+    from experts.rollouts import RolloutRunner
+
+    return RolloutRunner(config.run.env_id, config.run.horizon, workers=config.compute.workers)
 
 
 def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     """Train (or script) the expert and score it on the true task."""
-    from experts.policies import SB3Policy, ScriptedReacher
-    from experts.rollouts import RolloutRunner
+    from experts.policies import Saved, Scripted
     from experts.seeding import Stream, episode_seeds
     from experts.training import save_model, train
 
@@ -90,7 +94,7 @@ def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     start = time.perf_counter()
     if cfg.algo == "scripted":
         policy: Any
-        policy, train_metrics = ScriptedReacher(cfg.scripted_gain), {"algo": "scripted", "timesteps": 0}
+        policy, train_metrics = Scripted(cfg.scripted_gain), {"algo": "scripted", "timesteps": 0}
         paths.expert_model.unlink(missing_ok=True)
     else:
         log(f"expert: training {cfg.algo.upper()} + HER for {cfg.timesteps} env steps")
@@ -98,10 +102,9 @@ def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
             _agent_settings(cfg, cfg.gamma), run.env_id, run.horizon, run.seed, Stream.EXPERT_TRAIN
         )
         save_model(model, paths.expert_model)
-        policy = SB3Policy(model)
-    runner = RolloutRunner(run.env_id, run.horizon)
-    episodes = runner.run(policy, episode_seeds(Stream.EXPERT_EVAL, run.seed, cfg.eval_episodes))
-    runner.close()
+        policy = Saved(paths.expert_model)
+    with rollout_runner(config) as runner:
+        episodes = runner.run(policy, episode_seeds(Stream.EXPERT_EVAL, run.seed, cfg.eval_episodes))
     summary = summarise_true_task(episodes.final_success, episodes.returns)
     metrics = {
         **train_metrics,
@@ -123,19 +126,16 @@ def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
 def run_demos(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     """Roll the expert out for [demos].episodes episodes into ``demos.npz``."""
     from experts.demos import save_demos
-    from experts.rollouts import RolloutRunner
     from experts.seeding import Stream, episode_seeds
 
     require(paths.expert_metrics, "expert")
     if skip_if_up_to_date("demos", config, paths, force, log):
         return
     run = config.run
-    runner = RolloutRunner(run.env_id, run.horizon)
-    episodes = runner.run(
-        expert_policy(config, paths, runner.envs[0]),
-        episode_seeds(Stream.DEMOS, run.seed, config.demos.episodes),
-    )
-    runner.close()
+    with rollout_runner(config) as runner:
+        episodes = runner.run(
+            expert_policy(config, paths), episode_seeds(Stream.DEMOS, run.seed, config.demos.episodes)
+        )
     save_demos(paths.demos, episodes, env_id=run.env_id, seed=run.seed)
     log(f"demos: {len(episodes)} episodes of {episodes.horizon} steps -> {paths.demos}")
 
@@ -193,15 +193,27 @@ def load_expert_features(config: Config, paths: RunPaths) -> dict[str, Any]:
     return data
 
 
+def apprentice_reward_weights(w: np.ndarray) -> tuple[np.ndarray, float]:
+    """The reward the apprentice is trained on: r = (w / ||w||) . phi - offset.
+
+    With a fixed horizon (no termination) neither a positive scale nor a constant changes the optimal
+    policy, but both change how TD3 learns. Unit norm keeps rewards in a fixed range; the offset makes
+    the best possible reward 0 (phi lies in [0, 1]^k), so the critic's near-zero initialisation is
+    optimistic and drives exploration as the sparse task reward does. Measured with the first reach
+    apprentice: success 1.0 after 2,000 env steps with the offset, 0.0 without.
+    """
+    w_unit = w / np.linalg.norm(w)
+    return w_unit, float(np.clip(w_unit, 0.0, None).sum())
+
+
 def _apprentice_seed(root_seed: int, index: int) -> int:
     return int(np.random.SeedSequence([root_seed, index]).generate_state(1)[0])
 
 
 def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Log) -> None:
     """The IRL loop of ``method`` on the Panda arm, resuming from finished iteration folders."""
-    from experts.policies import SB3Policy, UniformRandom
-    from experts.rollouts import RolloutRunner
-    from experts.seeding import Stream, episode_seeds, stream_rng
+    from experts.policies import Random, Saved
+    from experts.seeding import Stream, episode_seeds
     from experts.training import save_model, train
 
     require(paths.expert_features, "features")
@@ -227,17 +239,18 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
     if done:
         log(f"learn {method}: resuming after {len(done)} finished iteration(s)")
 
-    runner = RolloutRunner(run.env_id, run.horizon)
+    runner = rollout_runner(config)
     staging: dict[int, Path] = {}
+    mu_wall: dict[int, float] = {}
     apprentice_mus = {it.index: it.mu for it in done if it.index >= 1}
     scratch = _agent_settings(config.apprentice, config.features.gamma)
     warm = dataclasses.replace(scratch, timesteps=config.apprentice.warm_start_timesteps)
 
     def train_apprentice(index: int, w: np.ndarray) -> dict[str, Any]:
-        w_unit = w / np.linalg.norm(w)  # the optimal policy is invariant to scale; RL is not
+        w_unit, offset = apprentice_reward_weights(w)
 
         def reward(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
-            return feature_map(achieved_goal, desired_goal) @ w_unit
+            return feature_map(achieved_goal, desired_goal) @ w_unit - offset
 
         # Warm start from the apprentice whose mu scores best under the new reward, w . mu_j.
         start_from = max(apprentice_mus, key=lambda j: float(w @ apprentice_mus[j]), default=None)
@@ -259,23 +272,31 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
         folder = make_staging_dir(paths.iteration_dir(method, index))
         save_model(model, folder / "apprentice.zip")
         staging[index] = folder
-        return {**metrics, "seed": seed, "reward_w": w_unit.tolist(), "warm_start_from": start_from}
+        return {
+            **metrics,
+            "seed": seed,
+            "reward_w": w_unit.tolist(),
+            "reward_offset": offset,
+            "warm_start_from": start_from,
+        }
 
     def estimate_mu(index: int) -> tuple[np.ndarray, np.ndarray]:
-        if index == 0:
-            policy: Any = UniformRandom(stream_rng(Stream.MU_ROLLOUTS, run.seed, salt=10**6))
-        else:
-            policy = SB3Policy.load(staging[index] / "apprentice.zip", runner.envs[0])
+        policy = (
+            Random((run.seed, Stream.MU_ROLLOUTS)) if index == 0 else Saved(staging[index] / "apprentice.zip")
+        )
+        started = time.perf_counter()
         episodes = runner.run(
             policy, episode_seeds(Stream.MU_ROLLOUTS, run.seed, cfg.mu_episodes, salt=index)
         )
         estimate = estimate_feature_expectations(features_of(episodes, feature_map), config.features.gamma)
+        mu_wall[index] = round(time.perf_counter() - started, 3)
         return estimate.mu, estimate.stderr
 
     def on_iteration(iteration: Iteration) -> None:
         folder = staging.pop(iteration.index, None) or make_staging_dir(
             paths.iteration_dir(method, iteration.index)
         )
+        iteration.metrics["mu_wall_s"] = mu_wall.pop(iteration.index, None)
         commit_iteration(folder, paths.iteration_dir(method, iteration.index), iteration)
         if iteration.index >= 1:
             apprentice_mus[iteration.index] = iteration.mu
@@ -283,17 +304,17 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
         log(f"learn {method}: iteration {iteration.index} done, ||mu_E - mu|| = {distance:.4f}")
 
     start = time.perf_counter()
-    result = run_irl(
-        method=method,  # type: ignore[arg-type]
-        mu_expert=mu_expert,
-        train_apprentice=train_apprentice,
-        estimate_mu=estimate_mu,
-        epsilon=cfg.epsilon,
-        max_iterations=cfg.max_iterations,
-        done=done,
-        on_iteration=on_iteration,
-    )
-    runner.close()
+    with runner:
+        result = run_irl(
+            method=method,  # type: ignore[arg-type]
+            mu_expert=mu_expert,
+            train_apprentice=train_apprentice,
+            estimate_mu=estimate_mu,
+            epsilon=cfg.epsilon,
+            max_iterations=cfg.max_iterations,
+            done=done,
+            on_iteration=on_iteration,
+        )
     write_json(history_path, _history_record(method, config, expert, result, time.perf_counter() - start))
     noise_floor = float(expert["noise_floor"])
     caveat = f" (below the noise floor {noise_floor:.4f} of mu_E)" if result.final_t <= noise_floor else ""

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from experts.demos import ARRAY_FIELDS, load_demos, save_demos
-from experts.policies import ScriptedReacher
+from experts.policies import Scripted
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
 from irl.errors import UserError
@@ -12,10 +12,8 @@ from irl.errors import UserError
 
 @pytest.fixture(scope="module")
 def episodes():
-    runner = RolloutRunner("PandaReach-v3", horizon=50, n_envs=4)
-    out = runner.run(ScriptedReacher(), episode_seeds(Stream.DEMOS, 0, 4))
-    runner.close()
-    return out
+    with RolloutRunner("PandaReach-v3", horizon=50, n_envs=4) as runner:
+        return runner.run(Scripted(), episode_seeds(Stream.DEMOS, 0, 4))
 
 
 @pytest.fixture

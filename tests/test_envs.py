@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from experts.envs import TRUE_REWARD, make_env
-from experts.policies import ScriptedReacher
+from experts.policies import Random, Saved, Scripted, ScriptedReacher
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, stream_of
 from irl.errors import UserError
@@ -53,14 +53,31 @@ def test_episode_seeds_are_reproducible_and_streams_disjoint():
 
 
 def test_rollouts_have_fixed_shapes_and_reproduce():
-    runner = RolloutRunner("PandaReach-v3", horizon=20, n_envs=3)
     seeds = episode_seeds(Stream.DEMOS, 0, 5)
-    a, b = runner.run(ScriptedReacher(), seeds), runner.run(ScriptedReacher(), seeds)
-    runner.close()
+    with RolloutRunner("PandaReach-v3", horizon=20, n_envs=3) as runner:
+        a, b = runner.run(Scripted(), seeds), runner.run(Scripted(), seeds)
     assert a.achieved_goal.shape == (5, 21, 3) and a.action.shape == (5, 20, 3) and a.success.shape == (5, 20)
     np.testing.assert_array_equal(a.desired_goal, b.desired_goal)
     np.testing.assert_allclose(a.achieved_goal, b.achieved_goal)
     assert a.final_success.all()
+
+
+def test_worker_processes_give_the_same_episodes(tmp_path):
+    """Chunks run in other processes, yet the result depends only on seeds and policy."""
+    from experts.training import AgentSettings, build_model, save_model, training_env
+
+    settings = AgentSettings("td3", 1, 1e-3, 8, 0.05, 0.95, (8,), 100, 10, "future", 2, "none", 0.0)
+    model = build_model(settings, training_env("PandaReach-v3", 10, Stream.APPRENTICE_TRAIN, 0), seed=0)
+    save_model(model, tmp_path / "model.zip")
+    seeds = episode_seeds(Stream.EVALUATION, 0, 7)
+    for spec in (Random((0, 1)), Saved(tmp_path / "model.zip")):
+        with RolloutRunner("PandaReach-v3", 10, n_envs=2) as serial:
+            one = serial.run(spec, seeds)
+        with RolloutRunner("PandaReach-v3", 10, n_envs=2, workers=2) as parallel:
+            two = parallel.run(spec, seeds)
+        np.testing.assert_array_equal(one.seeds, two.seeds)
+        np.testing.assert_allclose(one.action, two.action)
+        np.testing.assert_allclose(one.achieved_goal, two.achieved_goal)
 
 
 def test_unknown_env_id_is_a_user_error():
