@@ -87,6 +87,10 @@ test: | $(INSTALLED)
 test-all: | $(INSTALLED)
 	$(VENV)/bin/python -m pytest -m ''
 
+## bench    : benchmarks on RUN (needs its features stage) -> runs/bench.json
+bench: $(FEATURES)
+	$(IRL) bench --run-dir $(RUN) --out runs/bench.json
+
 ## lint     : ruff (lint and format) and mypy
 lint: | $(INSTALLED)
 	$(VENV)/bin/ruff check .

@@ -48,6 +48,7 @@ def _parser() -> argparse.ArgumentParser:
         "report": "write report/index.html, report.md and figures",
         "pipeline": "run every stage in order, skipping those up to date",
         "configure": "only resolve the config and record it in the run folder",
+        "bench": "benchmark rollouts, expert training and the IRL loop; print a table, write JSON",
         "status": "say which stages are up to date, stale or missing",
     }
     commands = {name: sub.add_parser(name, parents=[common], help=text) for name, text in helps.items()}
@@ -56,6 +57,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     commands["demos"].add_argument("--episodes", type=int, help="= --set demos.episodes=")
     commands["learn"].add_argument("--method", choices=METHODS, help="default: every method in [irl].methods")
+    commands["bench"].add_argument(
+        "--quick", action="store_true", help="tiny budgets on a throw-away smoke run"
+    )
+    commands["bench"].add_argument(
+        "--out", type=Path, default=Path("runs/bench.json"), help="JSON output file"
+    )
     return parser
 
 
@@ -79,6 +86,12 @@ def _run_dir(args: argparse.Namespace) -> Path:
 def run(args: argparse.Namespace) -> None:
     from irl import report, scoring, stages
     from irl.rundir import prepare_run
+
+    if args.stage == "bench":
+        from irl.bench import run_bench
+
+        run_bench(args.run_dir or Path("runs/reach"), args.quick, args.out, _log)
+        return None
 
     config, paths = prepare_run(_run_dir(args), args.config, args.overrides + _shortcut_overrides(args))
     if args.stage == "configure":

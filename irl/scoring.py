@@ -25,7 +25,7 @@ from irl.stages import (
 from irl.stats import normalised
 
 
-def _mixture_episodes(runner: Any, policies: list[Any], lam: np.ndarray, seeds: np.ndarray, rng: Any) -> Any:
+def mixture_episodes(runner: Any, policies: list[Any], lam: np.ndarray, seeds: np.ndarray, rng: Any) -> Any:
     """Run a mixture: each episode is played by one component drawn with probability lam."""
     from experts.rollouts import Episodes
 
@@ -91,16 +91,19 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
         score("random", "random", runner.run(random_policy, seeds), 0)
         for method in methods:
             history = load_history(paths.history(method), method)
-            policies, steps = {}, {}
+            policies, steps, lineage_steps = {}, {}, {}
             for it in history["iterations"][1:]:
                 model_path = paths.iteration_dir(method, it["index"]) / "apprentice.zip"
                 policies[it["index"]] = Saved(model_path)
                 steps[it["index"]] = it["metrics"].get("timesteps", 0)
+                # A warm-started apprentice also embodies the training of the one it started from.
+                parent = it["metrics"].get("warm_start_from")
+                lineage_steps[it["index"]] = steps[it["index"]] + lineage_steps.get(parent, 0)
                 score(
                     f"{method}/apprentice_{it['index']}",
                     "apprentice",
                     runner.run(policies[it["index"]], seeds),
-                    steps[it["index"]],
+                    lineage_steps[it["index"]],
                     method=method,
                     iteration=it["index"],
                     t=it["t"],
@@ -112,7 +115,7 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
                 )
             lam = np.asarray(mixture["lambda"])
             rng = stream_rng(Stream.EVALUATION, run.seed, salt=1 + methods.index(method))
-            episodes = _mixture_episodes(runner, [policies[i] for i in mixture["indices"]], lam, seeds, rng)
+            episodes = mixture_episodes(runner, [policies[i] for i in mixture["indices"]], lam, seeds, rng)
             score(
                 f"{method}/mixture",
                 "mixture",

@@ -46,7 +46,7 @@ def require(path: Path, stage: str) -> None:
         raise UserError(f"{path} does not exist; run `irl {stage}` first")
 
 
-def _agent_settings(section: AgentConfig, gamma: float) -> Any:
+def agent_settings(section: AgentConfig, gamma: float) -> Any:
     from experts.training import AgentSettings
 
     return AgentSettings(
@@ -99,7 +99,7 @@ def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     else:
         log(f"expert: training {cfg.algo.upper()} + HER for {cfg.timesteps} env steps")
         model, train_metrics = train(
-            _agent_settings(cfg, cfg.gamma), run.env_id, run.horizon, run.seed, Stream.EXPERT_TRAIN
+            agent_settings(cfg, cfg.gamma), run.env_id, run.horizon, run.seed, Stream.EXPERT_TRAIN
         )
         save_model(model, paths.expert_model)
         policy = Saved(paths.expert_model)
@@ -243,7 +243,7 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
     staging: dict[int, Path] = {}
     mu_wall: dict[int, float] = {}
     apprentice_mus = {it.index: it.mu for it in done if it.index >= 1}
-    scratch = _agent_settings(config.apprentice, config.features.gamma)
+    scratch = agent_settings(config.apprentice, config.features.gamma)
     warm = dataclasses.replace(scratch, timesteps=config.apprentice.warm_start_timesteps)
 
     def train_apprentice(index: int, w: np.ndarray) -> dict[str, Any]:

@@ -1,0 +1,312 @@
+"""``irl bench``: where the pipeline spends its time, each figure next to its baseline in one process.
+
+1. Feature-expectation rollouts: a plain one-env loop against the project's estimator (lockstep envs with
+   batched inference, spread over worker processes).
+2. Expert training: env steps and training seconds until deterministic success first reaches 0.95.
+3. The IRL loop: apprentice env steps and seconds until the mixture meets the quality bar, training every
+   apprentice from scratch against warm-starting it.
+"""
+
+import dataclasses
+import json
+import shutil
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from irl.artifacts import write_json
+from irl.config import Config
+from irl.errors import UserError
+from irl.mixture import mixture_weights
+from irl.rundir import RunPaths, prepare_run
+from irl.scoring import mixture_episodes
+from irl.stages import Log, require, run_learn
+
+QUALITY_SUCCESS, QUALITY_DISTANCE = (
+    0.9,
+    0.1,
+)  # the default config's bar: success, ||mu_E - mu_mix|| / ||mu_E||
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchSizes:
+    rollout_episodes: int
+    expert_check_every: int
+    expert_max_steps: int
+    check_episodes: int
+
+
+FULL = BenchSizes(rollout_episodes=200, expert_check_every=1000, expert_max_steps=10_000, check_episodes=100)
+QUICK = BenchSizes(rollout_episodes=16, expert_check_every=100, expert_max_steps=200, check_episodes=8)
+
+
+def bench_rollouts(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any]:
+    """Env steps/s of a one-env loop and of the project's estimator, same untrained TD3 policy."""
+    from experts.envs import make_env
+    from experts.policies import Saved, SB3Policy
+    from experts.rollouts import RolloutRunner
+    from experts.seeding import Stream, episode_seeds
+    from experts.training import build_model, save_model, training_env
+    from irl.stages import agent_settings
+
+    run = config.run
+    seeds = episode_seeds(Stream.EVALUATION, run.seed, sizes.rollout_episodes)
+    with tempfile.TemporaryDirectory() as tmp:
+        settings = agent_settings(config.apprentice, config.features.gamma)
+        model = build_model(
+            settings, training_env(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0), seed=0
+        )
+        path = Path(tmp) / "policy.zip"
+        save_model(model, path)
+        policy = SB3Policy(model)
+        env = make_env(run.env_id, horizon=run.horizon, stream=Stream.EVALUATION, seed=0)
+        start = time.perf_counter()
+        for seed in seeds:
+            obs, _ = env.reset(seed=int(seed))
+            for _ in range(run.horizon):
+                obs, *_ = env.step(policy({k: v[None] for k, v in obs.items()})[0])
+        baseline_s = time.perf_counter() - start
+        env.close()
+        with RolloutRunner(run.env_id, run.horizon, workers=config.compute.workers) as runner:
+            start = time.perf_counter()
+            runner.run(Saved(path), seeds[:1])  # start the workers and load the model once
+            startup_s = time.perf_counter() - start
+            start = time.perf_counter()
+            runner.run(Saved(path), seeds)
+            estimator_s = time.perf_counter() - start
+    steps = len(seeds) * run.horizon
+    result = {
+        "episodes": len(seeds),
+        "baseline_steps_per_s": steps / baseline_s,
+        "estimator_steps_per_s": steps / estimator_s,
+        "speedup": baseline_s / estimator_s,
+        "estimator_startup_s": startup_s,
+        "workers": config.compute.workers,
+    }
+    log(
+        f"bench rollouts: {result['speedup']:.2f}x ({result['estimator_steps_per_s']:.0f} vs "
+        f"{result['baseline_steps_per_s']:.0f} env steps/s)"
+    )
+    return result
+
+
+def bench_expert(config: Config, algo: str, sizes: BenchSizes, log: Log) -> dict[str, Any]:
+    """Train in chunks; after each, score deterministically; stop at the first success >= 0.95."""
+    from experts.policies import Saved
+    from experts.rollouts import RolloutRunner
+    from experts.seeding import Stream, episode_seeds
+    from experts.training import build_model, save_model, training_env
+    from irl.stages import agent_settings
+
+    run = config.run
+    settings = agent_settings(dataclasses.replace(config.expert, algo=algo), config.expert.gamma)
+    model = build_model(
+        settings, training_env(run.env_id, run.horizon, Stream.EXPERT_TRAIN, run.seed), run.seed
+    )
+    seeds = episode_seeds(Stream.EXPERT_EVAL, run.seed, sizes.check_episodes)
+    curve, train_s = [], 0.0
+    with (
+        tempfile.TemporaryDirectory() as tmp,
+        RolloutRunner(run.env_id, run.horizon, workers=config.compute.workers) as runner,
+    ):
+        while model.num_timesteps < sizes.expert_max_steps:
+            start = time.perf_counter()
+            model.learn(sizes.expert_check_every, reset_num_timesteps=False)
+            train_s += time.perf_counter() - start
+            save_model(model, Path(tmp) / "model.zip")
+            success = float(runner.run(Saved(Path(tmp) / "model.zip"), seeds).final_success.mean())
+            curve.append({"steps": model.num_timesteps, "train_s": round(train_s, 2), "success": success})
+            if success >= 0.95:
+                break
+    reached = curve[-1] if curve[-1]["success"] >= 0.95 else None
+    log(
+        f"bench expert {algo}: "
+        + (
+            f"0.95 at {reached['steps']} steps, {reached['train_s']:.1f} s"
+            if reached
+            else f"0.95 not reached in {sizes.expert_max_steps} steps"
+        )
+    )
+    return {
+        "algo": algo,
+        "reached": reached is not None,
+        "steps_to_095": reached and reached["steps"],
+        "train_s_to_095": reached and reached["train_s"],
+        "curve": curve,
+    }
+
+
+def _strategy_run(
+    source: RunPaths, target: Path, config_text: str, overrides: list[str]
+) -> tuple[Config, RunPaths]:
+    """A copy of ``source`` up to its expert features, under a config with ``overrides``."""
+    target.mkdir(parents=True)
+    shutil.copy2(source.expert_features, target / "expert_features.json")
+    (target / "base.toml").write_text(config_text, encoding="utf-8")
+    return prepare_run(target, target / "base.toml", overrides)
+
+
+def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, log: Log) -> dict[str, Any]:
+    """Apprentice env steps and seconds until the mixture meets the bar, per training strategy."""
+    from experts.policies import Saved
+    from experts.rollouts import RolloutRunner
+    from experts.seeding import Stream, episode_seeds
+
+    require(paths.expert_features, "features")
+    results: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, warm in (("from_scratch", "false"), ("warm_start", "true")):
+            cfg, run_paths = _strategy_run(
+                paths,
+                Path(tmp) / name,
+                paths.config.read_text(encoding="utf-8"),
+                [f"apprentice.warm_start={warm}"],
+            )
+            start = time.perf_counter()
+            run_learn(cfg, run_paths, method, force=True, log=lambda m: None)
+            loop_s = time.perf_counter() - start
+            history = json.loads(run_paths.history(method).read_text())
+            mu_expert = np.asarray(history["mu_expert"])
+            apprentices = history["iterations"][1:]
+            seeds = episode_seeds(Stream.EVALUATION, cfg.run.seed, sizes.check_episodes)
+            steps = wall = 0.0
+            met = None
+            with RolloutRunner(cfg.run.env_id, cfg.run.horizon, workers=cfg.compute.workers) as runner:
+                for k, it in enumerate(apprentices, start=1):
+                    steps += it["metrics"]["timesteps"]
+                    wall += it["metrics"]["train_wall_s"] + (it["metrics"].get("mu_wall_s") or 0.0)
+                    mus = np.stack([a["mu"] for a in apprentices[:k]])
+                    lam = mixture_weights(mu_expert, mus)
+                    distance = float(np.linalg.norm(mu_expert - lam @ mus) / np.linalg.norm(mu_expert))
+                    specs = [
+                        Saved(run_paths.iteration_dir(method, a["index"]) / "apprentice.zip")
+                        for a in apprentices[:k]
+                    ]
+                    rng = np.random.default_rng([cfg.run.seed, k])
+                    success = float(mixture_episodes(runner, specs, lam, seeds, rng).final_success.mean())
+                    if met is None and success >= QUALITY_SUCCESS and distance <= QUALITY_DISTANCE:
+                        met = {
+                            "iteration": k,
+                            "apprentice_env_steps": int(steps),
+                            "wall_s": round(wall, 2),
+                            "relative_distance": distance,
+                            "success": success,
+                        }
+            results[name] = {
+                "bar_met": met,
+                "iterations": len(apprentices),
+                "stop_reason": history["stop_reason"],
+                "total_apprentice_env_steps": int(steps),
+                "total_wall_s": round(loop_s, 2),
+            }
+            log(
+                f"bench irl {name}: bar met {met}, loop {history['stop_reason']} after {len(apprentices)} "
+                f"apprentice(s), {int(steps)} env steps, {loop_s:.0f} s"
+            )
+    scratch, warm = results["from_scratch"], results["warm_start"]
+    if scratch["bar_met"] and warm["bar_met"]:
+        results["ratio_env_steps_to_bar"] = (
+            warm["bar_met"]["apprentice_env_steps"] / scratch["bar_met"]["apprentice_env_steps"]
+        )
+        results["ratio_wall_to_bar"] = warm["bar_met"]["wall_s"] / scratch["bar_met"]["wall_s"]
+    results["ratio_total_env_steps"] = (
+        warm["total_apprentice_env_steps"] / scratch["total_apprentice_env_steps"]
+    )
+    results["ratio_total_wall"] = warm["total_wall_s"] / scratch["total_wall_s"]
+    return results
+
+
+def run_bench(run_dir: Path, quick: bool, out: Path, log: Log) -> dict[str, Any]:
+    """Run every benchmark, print the table and write it as JSON to ``out``.
+
+    The full mode benchmarks the configuration of ``run_dir`` (whose features stage must be done);
+    ``--quick`` builds a throw-away smoke run and tiny budgets, only to prove the benchmark works.
+    """
+    from irl.cli import main as irl_main
+
+    sizes = QUICK if quick else FULL
+    with tempfile.TemporaryDirectory() as tmp:
+        if quick:
+            run_dir = Path(tmp) / "smoke"
+            smoke = Path(__file__).resolve().parents[1] / "configs" / "smoke.toml"
+            for stage in ("expert", "demos", "features"):
+                if irl_main([stage, "--config", str(smoke), "--run-dir", str(run_dir)]) != 0:
+                    raise UserError("the quick benchmark could not build its smoke run")
+        config, paths = prepare_run(run_dir, None, ["compute.workers=2"] if quick else [])
+        require(paths.expert_features, "features")
+        method = config.irl.methods[0]
+        results = {
+            "mode": "quick" if quick else "full",
+            "run": str(run_dir),
+            "method": method,
+            "rollouts": bench_rollouts(config, sizes, log),
+            "expert": [bench_expert(config, algo, sizes, log) for algo in ("td3", "ddpg")],
+            "irl": bench_irl(config, paths, method, sizes, log),
+        }
+    write_json(out, results)
+    print(format_table(results))
+    log(f"bench: -> {out}")
+    return results
+
+
+def _fmt(value: Any, spec: str = ".2f") -> str:
+    return "n/a" if value is None else format(value, spec)
+
+
+def _ratio(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}x"
+
+
+def format_table(results: dict[str, Any]) -> str:
+    r, irl = results["rollouts"], results["irl"]
+    rows = [
+        (
+            "rollouts (env steps/s)",
+            f"{r['baseline_steps_per_s']:.0f} one-env loop",
+            f"{r['estimator_steps_per_s']:.0f} estimator ({r['workers']} workers)",
+            f"{r['speedup']:.2f}x",
+        ),
+    ]
+    for e in results["expert"]:
+        rows.append(
+            (
+                f"expert {e['algo']}: to success 0.95",
+                "",
+                f"{_fmt(e['steps_to_095'], 'd')} env steps, {_fmt(e['train_s_to_095'], '.1f')} s training",
+                "",
+            )
+        )
+    s, w = irl["from_scratch"], irl["warm_start"]
+    for label, key, unit in (("env steps", "apprentice_env_steps", "d"), ("wall s", "wall_s", ".1f")):
+        rows.append(
+            (
+                f"IRL {results['method']}: {label} to the bar",
+                f"{_fmt(s['bar_met'] and s['bar_met'][key], unit)} from scratch",
+                f"{_fmt(w['bar_met'] and w['bar_met'][key], unit)} warm start",
+                _ratio(irl.get("ratio_wall_to_bar" if key == "wall_s" else "ratio_env_steps_to_bar")),
+            )
+        )
+    rows.append(
+        (
+            f"IRL {results['method']}: whole loop (env steps)",
+            f"{s['total_apprentice_env_steps']} ({s['iterations']} it, {s['stop_reason']})",
+            f"{w['total_apprentice_env_steps']} ({w['iterations']} it, {w['stop_reason']})",
+            f"{irl['ratio_total_env_steps']:.2f}x",
+        )
+    )
+    rows.append(
+        (
+            f"IRL {results['method']}: whole loop (wall s)",
+            f"{s['total_wall_s']:.1f}",
+            f"{w['total_wall_s']:.1f}",
+            f"{irl['ratio_total_wall']:.2f}x",
+        )
+    )
+    header = ("measure", "baseline", "project", "ratio")
+    widths = [max(len(str(row[i])) for row in [header, *rows]) for i in range(4)]
+    lines = [" | ".join(str(c).ljust(widths[i]) for i, c in enumerate(row)) for row in [header, *rows]]
+    lines.insert(1, "-+-".join("-" * wd for wd in widths))
+    return "\n".join(lines)

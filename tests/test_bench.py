@@ -1,0 +1,23 @@
+"""The quick benchmark runs end to end and writes its table; its figures are not asserted (noisy)."""
+
+import json
+
+from irl.cli import main
+
+
+def test_quick_bench_writes_every_section(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--out", str(out)]) == 0
+    results = json.loads(out.read_text())
+    assert results["mode"] == "quick"
+    assert results["rollouts"]["estimator_steps_per_s"] > 0 and results["rollouts"]["workers"] == 2
+    assert [e["algo"] for e in results["expert"]] == ["td3", "ddpg"]
+    assert all(e["curve"] for e in results["expert"])
+    assert {"from_scratch", "warm_start"} <= set(results["irl"])
+    table = capsys.readouterr().out
+    assert table.startswith("measure") and "rollouts (env steps/s)" in table and "warm start" in table
+
+
+def test_full_bench_needs_a_finished_features_stage(tmp_path, capsys):
+    assert main(["bench", "--run-dir", str(tmp_path / "missing"), "--out", str(tmp_path / "b.json")]) == 2
+    assert "pass --config" in capsys.readouterr().err
