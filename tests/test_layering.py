@@ -8,7 +8,8 @@ import pytest
 from tests.conftest import ROOT
 
 HEAVY = {"stable_baselines3", "torch", "gymnasium", "panda_gym", "pybullet", "experts"}
-COMPOSITION = {"cli.py", "stages.py", "scoring.py"}  # the composition root may import experts lazily
+# The composition root may import experts, lazily.
+COMPOSITION = {"cli.py", "stages.py", "scoring.py", "bench.py"}
 
 
 def _top_level_imports(path: Path) -> set[str]:
