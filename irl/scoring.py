@@ -91,7 +91,9 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
         score("random", "random", runner.run(random_policy, seeds), 0)
         for method in methods:
             history = load_history(paths.history(method), method)
-            policies, steps, lineage_steps = {}, {}, {}
+            policies: dict[int, Any] = {}
+            steps: dict[int, int] = {}
+            lineage_steps: dict[int, int] = {}
             for it in history["iterations"][1:]:
                 model_path = paths.iteration_dir(method, it["index"]) / "apprentice.zip"
                 policies[it["index"]] = Saved(model_path)
