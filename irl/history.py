@@ -2,6 +2,7 @@
 
 import os
 import re
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -35,15 +36,18 @@ def commit_iteration(staging: Path, final: Path, iteration: Iteration) -> None:
 
 
 def load_iterations(method_dir: Path, k: int) -> list[Iteration]:
-    """Finished iterations 0, 1, ... of an interrupted run; stops at the first gap."""
+    """Finished iterations 0, 1, ... of an interrupted run, up to the first gap. Folders after a gap
+    are removed: the iterations they hold will be redone."""
     found = sorted(
         int(m.group(1)) for p in method_dir.glob("iter_*") if (m := ITERATION_DIR.fullmatch(p.name))
     )
     iterations: list[Iteration] = []
     for index in found:
+        folder = method_dir / f"iter_{index:03d}"
         if index != len(iterations):
-            break
-        iterations.append(_load_iteration(method_dir / f"iter_{index:03d}", index, k))
+            shutil.rmtree(folder)
+            continue
+        iterations.append(_load_iteration(folder, index, k))
     return iterations
 
 
@@ -81,7 +85,9 @@ def load_history(path: Path, method: str) -> dict[str, Any]:
         indices = [it["index"] for it in history["iterations"]]
         if indices != list(range(len(indices))):
             raise UserError(f"{path}: iterations are not numbered 0, 1, 2, ...; rerun `irl learn --force`")
-        history["mixture"]["lambda"], history["mixture"]["indices"]  # noqa: B018
+        mixture = history["mixture"]
+        if not (isinstance(mixture["lambda"], list) and isinstance(mixture["indices"], list)):
+            raise TypeError("mixture")
     except (KeyError, TypeError) as exc:
         raise UserError(
             f"{path} lacks {exc} or is malformed; rerun `irl learn --method {method} --force`"

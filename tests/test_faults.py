@@ -90,6 +90,17 @@ def test_killed_learn_resumes_to_the_same_history(features_run, reference_histor
         np.testing.assert_allclose(a["mu"], b["mu"], atol=1e-6)
 
 
+def test_a_gap_in_the_iteration_folders_redoes_what_follows(features_run, reference_history, tmp_path):
+    run = _copy(features_run, tmp_path)
+    assert main(["learn", "--run-dir", str(run), "--method", "projection"]) == 0
+    shutil.rmtree(run / "irl/projection/iter_001")
+    (run / "irl/projection/history.json").unlink()
+    assert main(["learn", "--run-dir", str(run), "--method", "projection"]) == 0
+    redone = json.loads((run / "irl/projection/history.json").read_text())
+    for a, b in zip(redone["iterations"][1:], reference_history["iterations"][1:], strict=True):
+        np.testing.assert_allclose(a["w"], b["w"], atol=1e-6)
+
+
 # 2. Atomic artifacts -------------------------------------------------------------------------------
 
 
