@@ -8,7 +8,6 @@
 """
 
 import dataclasses
-import json
 import shutil
 import tempfile
 import time
@@ -19,11 +18,11 @@ import numpy as np
 
 from irl.artifacts import write_json
 from irl.config import Config
-from irl.errors import UserError
+from irl.history import load_history
 from irl.mixture import mixture_weights
 from irl.rundir import RunPaths, prepare_run
 from irl.scoring import mixture_episodes
-from irl.stages import Log, require, run_learn
+from irl.stages import Log, require, run_demos, run_expert, run_features, run_learn
 
 QUALITY_SUCCESS, QUALITY_DISTANCE = (
     0.9,
@@ -139,14 +138,11 @@ def bench_expert(config: Config, algo: str, sizes: BenchSizes, log: Log) -> dict
     }
 
 
-def _strategy_run(
-    source: RunPaths, target: Path, config_text: str, overrides: list[str]
-) -> tuple[Config, RunPaths]:
-    """A copy of ``source`` up to its expert features, under a config with ``overrides``."""
+def _strategy_run(source: RunPaths, target: Path, overrides: list[str]) -> tuple[Config, RunPaths]:
+    """A copy of ``source`` up to its expert features, under its config with ``overrides``."""
     target.mkdir(parents=True)
     shutil.copy2(source.expert_features, target / "expert_features.json")
-    (target / "base.toml").write_text(config_text, encoding="utf-8")
-    return prepare_run(target, target / "base.toml", overrides)
+    return prepare_run(target, source.config, overrides)
 
 
 def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, log: Log) -> dict[str, Any]:
@@ -159,16 +155,11 @@ def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, l
     results: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, warm in (("from_scratch", "false"), ("warm_start", "true")):
-            cfg, run_paths = _strategy_run(
-                paths,
-                Path(tmp) / name,
-                paths.config.read_text(encoding="utf-8"),
-                [f"apprentice.warm_start={warm}"],
-            )
+            cfg, run_paths = _strategy_run(paths, Path(tmp) / name, [f"apprentice.warm_start={warm}"])
             start = time.perf_counter()
             run_learn(cfg, run_paths, method, force=True, log=lambda m: None)
             loop_s = time.perf_counter() - start
-            history = json.loads(run_paths.history(method).read_text())
+            history = load_history(run_paths.history(method), method)
             mu_expert = np.asarray(history["mu_expert"])
             apprentices = history["iterations"][1:]
             seeds = episode_seeds(Stream.EVALUATION, cfg.run.seed, sizes.check_episodes)
@@ -225,17 +216,16 @@ def run_bench(run_dir: Path, quick: bool, out: Path, log: Log) -> dict[str, Any]
     The full mode benchmarks the configuration of ``run_dir`` (whose features stage must be done);
     ``--quick`` builds a throw-away smoke run and tiny budgets, only to prove the benchmark works.
     """
-    from irl.cli import main as irl_main
-
     sizes = QUICK if quick else FULL
     with tempfile.TemporaryDirectory() as tmp:
         if quick:
             run_dir = Path(tmp) / "smoke"
             smoke = Path(__file__).resolve().parents[1] / "configs" / "smoke.toml"
-            for stage in ("expert", "demos", "features"):
-                if irl_main([stage, "--config", str(smoke), "--run-dir", str(run_dir)]) != 0:
-                    raise UserError("the quick benchmark could not build its smoke run")
-        config, paths = prepare_run(run_dir, None, ["compute.workers=2"] if quick else [])
+            config, paths = prepare_run(run_dir, smoke, ["compute.workers=2"])
+            for stage in (run_expert, run_demos, run_features):
+                stage(config, paths, False, log)
+        else:
+            config, paths = prepare_run(run_dir, None, [])
         require(paths.expert_features, "features")
         method = config.irl.methods[0]
         results = {

@@ -95,7 +95,8 @@ def run(args: argparse.Namespace) -> None:
 
     config, paths = prepare_run(_run_dir(args), args.config, args.overrides + _shortcut_overrides(args))
     if args.stage == "configure":
-        return _log(f"configure: {paths.config} and {paths.params('expert').parent}/ record the config")
+        _log(f"configure: {paths.config} and {paths.params('expert').parent}/ record the config")
+        return None
     if args.stage == "status":
         for stage, state in stages.stage_status(config, paths).items():
             _log(f"{stage}: {state}")

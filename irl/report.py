@@ -11,13 +11,13 @@ from matplotlib.figure import Figure  # the object API needs no GUI backend and 
 from matplotlib.patches import Circle
 from matplotlib.ticker import MaxNLocator
 
+from features.maps import REACH_THRESHOLD
 from irl.artifacts import atomic_path, write_text
 from irl.config import Config
-from irl.errors import UserError
 from irl.history import load_history
 from irl.rundir import RunPaths
 from irl.scoring import load_evaluation
-from irl.stages import Log, skip_if_up_to_date
+from irl.stages import Log, require, skip_if_up_to_date
 
 LIBRARIES = (
     "torch",
@@ -195,19 +195,10 @@ def _versions() -> dict[str, str]:
 def run_report(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     """Write ``report/index.html``, ``report/report.md`` and the PNG figures from the run's files."""
     methods = list(config.irl.methods)
-    missing = [
-        (p, stage)
-        for p, stage in [
-            (paths.expert_metrics, "expert"),
-            (paths.demos, "demos"),
-            (paths.expert_features, "features"),
-        ]
-        + [(paths.history(m), f"learn --method {m}") for m in methods]
-        + [(paths.evaluation, "evaluate")]
-        if not p.exists()
-    ]
-    if missing:
-        raise UserError(f"cannot report: {missing[0][0]} is missing; run `irl {missing[0][1]}` first")
+    earlier = [(paths.expert_metrics, "expert"), (paths.demos, "demos"), (paths.expert_features, "features")]
+    earlier += [(paths.history(m), f"learn --method {m}") for m in methods] + [(paths.evaluation, "evaluate")]
+    for path, stage in earlier:  # the first missing artifact names the stage to run
+        require(path, stage)
     out = paths.report_dir
     if skip_if_up_to_date("report", config, paths, force, log):
         return
@@ -224,7 +215,7 @@ def run_report(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     plot_distance_and_success(histories, evaluation, out / "distance_success.png")
     plot_weights(histories, out / "weights.png")
     plot_mu_components(histories, evaluation, out / "mu_components.png")
-    plot_paths(paths.evaluation_paths, chosen_policies(histories), 0.05, out / "paths.png")
+    plot_paths(paths.evaluation_paths, chosen_policies(histories), REACH_THRESHOLD, out / "paths.png")
     rows = table_rows(evaluation)
     summary = _summary_lines(histories)
     config_text = paths.config.read_text(encoding="utf-8")

@@ -25,7 +25,7 @@ from irl.artifacts import (
 from irl.config import AgentConfig, Config
 from irl.errors import UserError
 from irl.evaluation import summarise_true_task
-from irl.history import commit_iteration, load_iterations
+from irl.history import commit_iteration, load_history, load_iterations
 from irl.loop import Iteration, run_irl
 from irl.mixture import mixture_weights
 from irl.rundir import RunPaths
@@ -253,9 +253,11 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
             return feature_map(achieved_goal, desired_goal) @ w_unit - offset
 
         # Warm start from the apprentice whose mu scores best under the new reward, w . mu_j.
-        start_from = max(apprentice_mus, key=lambda j: float(w @ apprentice_mus[j]), default=None)
-        if not config.apprentice.warm_start:
-            start_from = None
+        start_from = (
+            max(apprentice_mus, key=lambda j: float(w @ apprentice_mus[j]), default=None)
+            if config.apprentice.warm_start
+            else None
+        )
         init = None if start_from is None else paths.iteration_dir(method, start_from) / "apprentice.zip"
         origin = "from scratch" if start_from is None else f"warm from apprentice {start_from}"
         log(f"learn {method}: iteration {index}: training {origin} on w = {np.round(w_unit, 3).tolist()}")
@@ -368,8 +370,6 @@ def _history_record(method: str, config: Config, expert: dict[str, Any], result:
 
 def write_irl_summary(config: Config, paths: RunPaths) -> None:
     """``irl/summary.json``: one line per configured method, written once all of them are learned."""
-    from irl.history import load_history
-
     methods = list(config.irl.methods)
     if not all(paths.history(m).exists() for m in methods):
         return
