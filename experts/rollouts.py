@@ -1,8 +1,10 @@
 """Rolling policies out for exactly T steps on chosen reset seeds, many envs in lockstep."""
 
 import multiprocessing
+import zipfile
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -10,6 +12,8 @@ import torch
 from experts.envs import TRUE_REWARD, TRUE_SUCCESS, make_env
 from experts.policies import PolicySpec
 from experts.seeding import Stream
+from irl.artifacts import write_npz
+from irl.errors import UserError
 
 
 @dataclass(frozen=True)
@@ -69,6 +73,23 @@ class Episodes:
     def concatenate(parts: "list[Episodes]") -> "Episodes":
         fields = Episodes.__dataclass_fields__
         return Episodes(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in fields})
+
+    def first(self, n: int) -> "Episodes":
+        return Episodes(**{name: getattr(self, name)[:n] for name in Episodes.__dataclass_fields__})
+
+
+def save_episodes(path: Path, episodes: Episodes) -> None:
+    """Write ``episodes`` as an .npz file, atomically."""
+    write_npz(path, {name: getattr(episodes, name) for name in Episodes.__dataclass_fields__})
+
+
+def load_episodes(path: Path, fix: str) -> Episodes:
+    """Read a file of :func:`save_episodes`; a missing or damaged one is a UserError ending in ``fix``."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return Episodes(**{name: data[name] for name in Episodes.__dataclass_fields__})
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise UserError(f"rollout episodes {path} cannot be read ({exc}); {fix}") from None
 
 
 class _LockstepEnvs:

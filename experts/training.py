@@ -2,6 +2,7 @@
 
 import sys
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,11 +13,14 @@ import torch
 from stable_baselines3 import DDPG, TD3, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import DictReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from experts.envs import make_env
+from experts.rollouts import Episodes
 from experts.seeding import Stream
 from irl.errors import NumericalError, UserError
 
@@ -40,6 +44,52 @@ class AgentSettings:
     her_k: int
     noise: str
     noise_sigma: float
+
+
+@dataclass(frozen=True)
+class EarlyStop:
+    """End training once ``is_good`` accepts the last ``episodes`` finished training episodes.
+
+    ``is_good`` gets their achieved and desired goals, each of shape (episodes, T + 1, 3), states s_0 .. s_T.
+    The episodes are the learner's own, exploration noise included, so no extra env step is spent.
+    """
+
+    episodes: int
+    is_good: Callable[[np.ndarray, np.ndarray], bool]
+
+
+class _EarlyStopCallback(BaseCallback):
+    def __init__(self, rule: EarlyStop) -> None:
+        super().__init__()
+        self.rule = rule
+        self.recent: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=rule.episodes)
+        self.current: list[dict[str, np.ndarray]] = []
+        self.stopped = False
+
+    def _on_training_start(self) -> None:
+        self.current = [_first_env(self.model._last_obs)]  # type: ignore[arg-type]  # the reset state s_0
+
+    def _on_step(self) -> bool:
+        done, info = bool(self.locals["dones"][0]), self.locals["infos"][0]
+        # On the last step the vec env has already reset: the state reached is kept in the info.
+        self.current.append(info["terminal_observation"] if done else _first_env(self.locals["new_obs"]))
+        if not done:
+            return True
+        self.recent.append(
+            (
+                np.stack([o["achieved_goal"] for o in self.current]),
+                np.stack([o["desired_goal"] for o in self.current]),
+            )
+        )
+        self.current = [_first_env(self.locals["new_obs"])]
+        if len(self.recent) == self.rule.episodes:
+            achieved, desired = (np.stack(parts) for parts in zip(*self.recent, strict=True))
+            self.stopped = bool(self.rule.is_good(achieved, desired))
+        return not self.stopped
+
+
+def _first_env(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {key: value[0] for key, value in obs.items()}
 
 
 def _action_noise(settings: AgentSettings, action_space: Any) -> Any:
@@ -94,6 +144,39 @@ def training_env(
     )
 
 
+def add_episodes(
+    model: OffPolicyAlgorithm, episodes: Episodes, reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray]
+) -> int:
+    """Put every transition of ``episodes`` into ``model``'s replay buffer; return how many.
+
+    The stored reward is ``reward_fn`` at the state reached, as for the learner's own steps, and HER
+    relabels these episodes through ``compute_reward`` like any other: their true rewards are never read.
+    """
+    buffer, horizon = model.replay_buffer, episodes.horizon
+    assert isinstance(buffer, HerReplayBuffer), "apprentices learn with a HER buffer"
+    rewards = reward_fn(episodes.achieved_goal[:, 1:], episodes.desired_goal[:, 1:]).astype(np.float32)
+    actions = model.policy.scale_action(episodes.action)
+    for e in range(len(episodes)):
+        for t in range(horizon):
+            last = t == horizon - 1
+            buffer.add(
+                _state(episodes, e, t),
+                _state(episodes, e, t + 1),
+                actions[e, t][None],
+                rewards[e, t][None],
+                np.array([last]),
+                [{"TimeLimit.truncated": last}],  # a time limit, not a terminal state: keep bootstrapping
+            )
+    return len(episodes) * horizon
+
+
+def _state(episodes: Episodes, episode: int, step: int) -> dict[str, np.ndarray]:
+    return {
+        key: getattr(episodes, key)[episode, step][None]
+        for key in ("observation", "achieved_goal", "desired_goal")
+    }
+
+
 def train(
     settings: AgentSettings,
     env_id: str,
@@ -103,13 +186,18 @@ def train(
     reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     progress_bar: bool | None = None,
     init_from: Path | None = None,
+    early_stop: EarlyStop | None = None,
+    replay: Episodes | None = None,
 ) -> tuple[BaseAlgorithm, dict[str, Any]]:
     """Train a model for ``settings.timesteps`` env steps; return it with its training metrics.
 
     With ``reward_fn`` the env's reward and ``compute_reward`` are replaced by it (apprentice training);
     without, the learner optimises the true task reward (expert training). With ``init_from`` the
     networks start from that saved model (a warm start) with a fresh replay buffer, so no reward of an
-    earlier w is ever replayed.
+    earlier w is ever replayed. With ``early_stop``, ``settings.timesteps`` is a cap: training ends as
+    soon as the rule accepts the latest episodes, and the metrics report the env steps actually taken.
+    With ``replay`` (episodes already collected, e.g. the loop's random rollouts) the buffer starts with
+    their transitions under ``reward_fn``; they count towards ``learning_starts``.
     """
     env = training_env(env_id, horizon, stream, seed, reward_fn)
     if init_from is None:
@@ -119,17 +207,32 @@ def train(
         model = ALGORITHMS[settings.algo].load(init_from, env=env, device="cpu")
         model.set_random_seed(seed)
         model.action_noise = _action_noise(settings, env.action_space)
+    reused = 0
+    if replay is not None:
+        if reward_fn is None:
+            raise ValueError("replayed episodes need the learned reward_fn")
+        assert isinstance(model, OffPolicyAlgorithm)
+        reused = add_episodes(model, replay, reward_fn)
+        model.learning_starts = max(0, settings.learning_starts - reused)
     if progress_bar is None:
         progress_bar = sys.stderr.isatty()
+    callback = None if early_stop is None else _EarlyStopCallback(early_stop)
     start = time.perf_counter()
-    model.learn(total_timesteps=settings.timesteps, progress_bar=progress_bar)
+    model.learn(total_timesteps=settings.timesteps, progress_bar=progress_bar, callback=callback)
     wall = time.perf_counter() - start
     env.close()
     if not all(torch.isfinite(p).all() for p in model.policy.parameters()):
         raise NumericalError(
             f"{settings.algo.upper()} training diverged (non-finite network weights); lower learning_rate"
         )
-    return model, {"algo": settings.algo, "timesteps": settings.timesteps, "train_wall_s": round(wall, 3)}
+    return model, {
+        "algo": settings.algo,
+        "timesteps": model.num_timesteps,
+        "budget_timesteps": settings.timesteps,
+        "stopped_early": callback is not None and callback.stopped,
+        "reused_transitions": reused,
+        "train_wall_s": round(wall, 3),
+    }
 
 
 def load_model(path: Path, like: Any = None) -> BaseAlgorithm:

@@ -4,7 +4,8 @@
    batched inference, spread over worker processes).
 2. Expert training: env steps and training seconds until deterministic success first reaches 0.95.
 3. The IRL loop: apprentice env steps and seconds until the mixture meets the quality bar, training every
-   apprentice from scratch against warm-starting it.
+   apprentice from scratch for its full budget against the run's own strategy (reused random episodes,
+   warm starts, early stop).
 """
 
 import dataclasses
@@ -138,6 +139,27 @@ def bench_expert(config: Config, algo: str, sizes: BenchSizes, log: Log) -> dict
     }
 
 
+#: The IRL loop's baseline (every apprentice from scratch, full budget) and the run's own settings.
+STRATEGIES: dict[str, list[str]] = {
+    "from_scratch": ["apprentice.warm_start=false", "apprentice.stop_gap=0", "apprentice.reuse_episodes=0"],
+    "project": [],
+}
+
+
+def strategy_label(config: Config) -> str:
+    apprentice = config.apprentice
+    parts = [
+        name
+        for name, used in (
+            (f"{apprentice.reuse_episodes} random episodes reused", apprentice.reuse_episodes > 0),
+            ("warm start", apprentice.warm_start),
+            (f"early stop at gap {apprentice.stop_gap:g}", apprentice.stop_gap > 0),
+        )
+        if used
+    ]
+    return " + ".join(parts) or "from scratch"
+
+
 def _strategy_run(source: RunPaths, target: Path, overrides: list[str]) -> tuple[Config, RunPaths]:
     """A copy of ``source`` up to its expert features, under its config with ``overrides``."""
     target.mkdir(parents=True)
@@ -154,8 +176,8 @@ def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, l
     require(paths.expert_features, "features")
     results: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name, warm in (("from_scratch", "false"), ("warm_start", "true")):
-            cfg, run_paths = _strategy_run(paths, Path(tmp) / name, [f"apprentice.warm_start={warm}"])
+        for name, overrides in STRATEGIES.items():
+            cfg, run_paths = _strategy_run(paths, Path(tmp) / name, overrides)
             start = time.perf_counter()
             run_learn(cfg, run_paths, method, force=True, log=lambda m: None)
             loop_s = time.perf_counter() - start
@@ -197,7 +219,7 @@ def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, l
                 f"bench irl {name}: bar met {met}, loop {history['stop_reason']} after {len(apprentices)} "
                 f"apprentice(s), {int(steps)} env steps, {loop_s:.0f} s"
             )
-    scratch, warm = results["from_scratch"], results["warm_start"]
+    scratch, warm = results["from_scratch"], results["project"]
     if scratch["bar_met"] and warm["bar_met"]:
         results["ratio_env_steps_to_bar"] = (
             warm["bar_met"]["apprentice_env_steps"] / scratch["bar_met"]["apprentice_env_steps"]
@@ -232,6 +254,7 @@ def run_bench(run_dir: Path, quick: bool, out: Path, log: Log) -> dict[str, Any]
             "mode": "quick" if quick else "full",
             "run": str(run_dir),
             "method": method,
+            "strategy": strategy_label(config),
             "rollouts": bench_rollouts(config, sizes, log),
             "expert": [bench_expert(config, algo, sizes, log) for algo in ("td3", "ddpg")],
             "irl": bench_irl(config, paths, method, sizes, log),
@@ -269,13 +292,13 @@ def format_table(results: dict[str, Any]) -> str:
                 "",
             )
         )
-    s, w = irl["from_scratch"], irl["warm_start"]
+    s, w = irl["from_scratch"], irl["project"]
     for label, key, unit in (("env steps", "apprentice_env_steps", "d"), ("wall s", "wall_s", ".1f")):
         rows.append(
             (
                 f"IRL {results['method']}: {label} to the bar",
                 f"{_fmt(s['bar_met'] and s['bar_met'][key], unit)} from scratch",
-                f"{_fmt(w['bar_met'] and w['bar_met'][key], unit)} warm start",
+                f"{_fmt(w['bar_met'] and w['bar_met'][key], unit)} {results['strategy']}",
                 _ratio(irl.get("ratio_wall_to_bar" if key == "wall_s" else "ratio_env_steps_to_bar")),
             )
         )

@@ -126,6 +126,8 @@ class ApprenticeConfig(AgentConfig):
     """[apprentice]: the RL step inside the loop; its discount is [features].gamma."""
 
     timesteps: int = _positive_int(2500, "env steps of an apprentice trained from scratch")
+    learning_rate: float = _positive(3e-3, "Adam learning rate")
+    learning_starts: int = _positive_int(100, "env steps collected before the first update")
     warm_start: bool = _spec(
         True,
         "true or false",
@@ -133,6 +135,21 @@ class ApprenticeConfig(AgentConfig):
         "start apprentice i >= 2 from the earlier apprentice scoring best under w^(i), with a fresh buffer",
     )
     warm_start_timesteps: int = _positive_int(1000, "env steps of a warm-started apprentice")
+    stop_gap: float = _spec(
+        0.1,
+        "a number >= 0",
+        lambda v: v >= 0,
+        "end an apprentice's training early once w.(mu_E - mu) of its last stop_episodes training episodes "
+        "is at most this (unit w); 0 always trains the full budget",
+    )
+    stop_episodes: int = _positive_int(5, "training episodes behind each early-stop check")
+    reuse_episodes: int = _spec(
+        20,
+        "an integer >= 0",
+        lambda v: v >= 0,
+        "episodes of iteration 0's random rollouts, rewards recomputed under w, that start the replay "
+        "buffer of an apprentice trained from scratch (at most irl.mu_episodes); 0 = none",
+    )
 
 
 @dataclass

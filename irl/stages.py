@@ -206,6 +206,31 @@ def apprentice_reward_weights(w: np.ndarray) -> tuple[np.ndarray, float]:
     return w_unit, float(np.clip(w_unit, 0.0, None).sum())
 
 
+def matches_expert_under(
+    w_unit: np.ndarray, mu_expert: np.ndarray, config: Config
+) -> Callable[[np.ndarray, np.ndarray], bool]:
+    """The early-stop test of an apprentice: its episodes are within ``stop_gap`` of the expert under w.
+
+    Abbeel & Ng's analysis asks of the RL step only a policy at least as good as the expert under w
+    (w.mu >= w.mu_E, up to a tolerance); training past that spends env steps the loop cannot use.
+    """
+    feature_map, gamma, gap = (
+        get_feature_map(config.features.map),
+        config.features.gamma,
+        config.apprentice.stop_gap,
+    )
+
+    def is_good(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> bool:
+        phi = feature_map(achieved_goal[:, 1:], desired_goal[:, 1:])
+        return float(w_unit @ (mu_expert - estimate_feature_expectations(phi, gamma).mu)) <= gap
+
+    return is_good
+
+
+#: The first iteration-0 random rollouts, kept to seed the replay buffer of apprentices trained from scratch.
+RANDOM_EPISODES = "random_episodes.npz"
+
+
 def _apprentice_seed(root_seed: int, index: int) -> int:
     return int(np.random.SeedSequence([root_seed, index]).generate_state(1)[0])
 
@@ -213,8 +238,9 @@ def _apprentice_seed(root_seed: int, index: int) -> int:
 def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Log) -> None:
     """The IRL loop of ``method`` on the Panda arm, resuming from finished iteration folders."""
     from experts.policies import Random, Saved
+    from experts.rollouts import load_episodes, save_episodes
     from experts.seeding import Stream, episode_seeds
-    from experts.training import save_model, train
+    from experts.training import EarlyStop, save_model, train
 
     require(paths.expert_features, "features")
     history_path, method_dir = paths.history(method), paths.method_dir(method)
@@ -239,6 +265,12 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
     if done:
         log(f"learn {method}: resuming after {len(done)} finished iteration(s)")
 
+    reuse = min(config.apprentice.reuse_episodes, cfg.mu_episodes)
+    if reuse * run.horizon > config.apprentice.buffer_size:
+        raise UserError(
+            f"apprentice.reuse_episodes = {reuse} episodes of {run.horizon} steps do not fit "
+            f"apprentice.buffer_size = {config.apprentice.buffer_size}; lower one or raise the other"
+        )
     runner = rollout_runner(config)
     staging: dict[int, Path] = {}
     mu_wall: dict[int, float] = {}
@@ -259,6 +291,17 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
             else None
         )
         init = None if start_from is None else paths.iteration_dir(method, start_from) / "apprentice.zip"
+        early_stop = (
+            EarlyStop(config.apprentice.stop_episodes, matches_expert_under(w_unit, mu_expert, config))
+            if config.apprentice.stop_gap > 0
+            else None
+        )
+        # From scratch, the buffer starts with transitions the loop collected anyway, for mu^(0).
+        replay = (
+            load_episodes(paths.iteration_dir(method, 0) / RANDOM_EPISODES, "rerun with `irl learn --force`")
+            if start_from is None and reuse > 0
+            else None
+        )
         origin = "from scratch" if start_from is None else f"warm from apprentice {start_from}"
         log(f"learn {method}: iteration {index}: training {origin} on w = {np.round(w_unit, 3).tolist()}")
         seed = _apprentice_seed(run.seed, index)
@@ -270,7 +313,12 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
             Stream.APPRENTICE_TRAIN,
             reward_fn=reward,
             init_from=init,
+            early_stop=early_stop,
+            replay=replay,
         )
+        if metrics["stopped_early"]:
+            steps = metrics["timesteps"]
+            log(f"learn {method}: iteration {index}: matched the expert under w after {steps} env steps")
         folder = make_staging_dir(paths.iteration_dir(method, index))
         save_model(model, folder / "apprentice.zip")
         staging[index] = folder
@@ -292,6 +340,9 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
         )
         estimate = estimate_feature_expectations(features_of(episodes, feature_map), config.features.gamma)
         mu_wall[index] = round(time.perf_counter() - started, 3)
+        if index == 0 and reuse > 0:
+            staging[0] = make_staging_dir(paths.iteration_dir(method, 0))
+            save_episodes(staging[0] / RANDOM_EPISODES, episodes.first(reuse))
         return estimate.mu, estimate.stderr
 
     def on_iteration(iteration: Iteration) -> None:

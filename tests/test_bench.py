@@ -13,9 +13,14 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     assert results["rollouts"]["estimator_steps_per_s"] > 0 and results["rollouts"]["workers"] == 2
     assert [e["algo"] for e in results["expert"]] == ["td3", "ddpg"]
     assert all(e["curve"] for e in results["expert"])
-    assert {"from_scratch", "warm_start"} <= set(results["irl"])
+    assert {"from_scratch", "project"} <= set(results["irl"])
+    assert results["strategy"] == "20 random episodes reused + warm start + early stop at gap 0.1"
     table = capsys.readouterr().out
-    assert table.startswith("measure") and "rollouts (env steps/s)" in table and "warm start" in table
+    assert (
+        table.startswith("measure")
+        and "rollouts (env steps/s)" in table
+        and "warm start + early stop" in table
+    )
 
 
 def test_full_bench_needs_a_finished_features_stage(tmp_path, capsys):

@@ -25,6 +25,7 @@ def test_defaults_round_trip_through_toml(write_config):
         ("[demos]\nepisodes = -5", "demos.episodes = -5 is invalid"),
         ("[features]\ngamma = 1.0", "features.gamma = 1.0 is invalid; expected a number in (0, 1)"),
         ("[irl]\nepsilon = 0", "irl.epsilon = 0.0 is invalid"),
+        ("[apprentice]\nstop_gap = -0.1", "apprentice.stop_gap = -0.1 is invalid; expected a number >= 0"),
         ("[irl]\nmethods = ['maxent']", "irl.methods = ['maxent'] is invalid"),
         ("[features]\nmap = 'xyz'", "features.map = 'xyz' is invalid; expected one of reach_rbf"),
         ("[expert]\ntimesteps = 'lots'", "expert.timesteps = 'lots' has the wrong type"),

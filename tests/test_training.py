@@ -6,7 +6,7 @@ import pytest
 import experts.envs
 from experts.policies import SB3Policy
 from experts.seeding import Stream
-from experts.training import AgentSettings, load_model, save_model, train
+from experts.training import AgentSettings, EarlyStop, load_model, save_model, train
 from features import get_feature_map
 from irl.errors import UserError
 
@@ -73,6 +73,86 @@ def test_apprentice_never_sees_the_true_reward(monkeypatch):
     expected = phi(next_obs["achieved_goal"], next_obs["desired_goal"]) @ w
     np.testing.assert_allclose(batch.rewards.numpy().ravel(), expected, atol=1e-5)
     assert not np.all(np.isin(batch.rewards.numpy(), [-1.0, 0.0]))  # not the sparse task reward
+
+
+def _train_with(early_stop, timesteps=300):
+    settings = AgentSettings(algo="td3", **{**TINY, "timesteps": timesteps})
+    phi = get_feature_map("reach_rbf")
+    return train(
+        settings,
+        "PandaReach-v3",
+        50,
+        seed=0,
+        stream=Stream.APPRENTICE_TRAIN,
+        reward_fn=lambda ag, dg: phi(ag, dg) @ np.ones(4),
+        progress_bar=False,
+        early_stop=early_stop,
+    )
+
+
+def test_early_stop_ends_training_on_the_first_accepted_window_of_whole_episodes():
+    windows = []
+
+    def accept_second_window(achieved, desired):
+        windows.append((achieved, desired))
+        return len(windows) == 2
+
+    model, metrics = _train_with(EarlyStop(episodes=2, is_good=accept_second_window))
+    assert metrics["stopped_early"] and metrics["timesteps"] == model.num_timesteps == 150
+    assert metrics["budget_timesteps"] == 300
+    first, second = windows
+    assert first[0].shape == first[1].shape == (2, 51, 3)  # s_0 .. s_T of each episode
+    np.testing.assert_array_equal(first[0][1], second[0][0])  # the window slides one episode
+    assert np.all(first[1] == first[1][:, :1])  # one goal per episode
+    assert not np.allclose(first[1][0, 0], first[1][1, 0])  # and a fresh goal each episode
+    assert (
+        np.linalg.norm(np.diff(first[0][0], axis=0), axis=1).max() < 0.087
+    )  # a continuous path: <= 5 cm per axis a step
+
+
+def test_early_stop_that_never_accepts_trains_the_full_budget():
+    _, metrics = _train_with(EarlyStop(episodes=3, is_good=lambda ag, dg: False))
+    assert not metrics["stopped_early"] and metrics["timesteps"] == 300
+
+
+def test_replayed_episodes_start_the_buffer_with_rewards_under_the_learned_reward(tmp_path):
+    from experts.policies import Random
+    from experts.rollouts import RolloutRunner, load_episodes, save_episodes
+
+    with RolloutRunner("PandaReach-v3", 50, n_envs=4) as runner:
+        episodes = runner.run(Random((0,)), np.arange(4))
+    save_episodes(tmp_path / "episodes.npz", episodes)
+    replay = load_episodes(tmp_path / "episodes.npz", fix="")
+    np.testing.assert_array_equal(replay.action, episodes.action)
+    phi, w = get_feature_map("reach_rbf"), np.array([0.5, -0.2, 0.3, 0.1])
+    settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 10, "learning_starts": 150})
+    model, metrics = train(
+        settings,
+        "PandaReach-v3",
+        50,
+        seed=0,
+        stream=Stream.APPRENTICE_TRAIN,
+        reward_fn=lambda ag, dg: phi(ag, dg) @ w,
+        progress_bar=False,
+        replay=replay,
+    )
+    assert metrics["reused_transitions"] == 200 and model.learning_starts == 0  # 150 - 200, floored
+    buffer = model.replay_buffer
+    np.testing.assert_allclose(buffer.observations["achieved_goal"][:50, 0], episodes.achieved_goal[0, :-1])
+    np.testing.assert_allclose(
+        buffer.next_observations["achieved_goal"][:50, 0], episodes.achieved_goal[0, 1:]
+    )
+    expected = phi(episodes.achieved_goal[0, 1:], episodes.desired_goal[0, 1:]) @ w
+    np.testing.assert_allclose(buffer.rewards[:50, 0], expected, atol=1e-5)
+    assert buffer.pos == 210  # the replayed transitions, then the learner's own 10
+
+
+def test_a_damaged_episodes_file_is_a_user_error(tmp_path):
+    from experts.rollouts import load_episodes
+
+    (tmp_path / "bad.npz").write_bytes(b"nope")
+    with pytest.raises(UserError, match="cannot be read .*; rerun it"):
+        load_episodes(tmp_path / "bad.npz", fix="rerun it")
 
 
 def test_loading_a_bad_model_file_is_a_user_error(tmp_path):
