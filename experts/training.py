@@ -207,13 +207,14 @@ def train(
         model = ALGORITHMS[settings.algo].load(init_from, env=env, device="cpu")
         model.set_random_seed(seed)
         model.action_noise = _action_noise(settings, env.action_space)
+    assert isinstance(model, OffPolicyAlgorithm)
     reused = 0
     if replay is not None:
         if reward_fn is None:
             raise ValueError("replayed episodes need the learned reward_fn")
-        assert isinstance(model, OffPolicyAlgorithm)
         reused = add_episodes(model, replay, reward_fn)
-        model.learning_starts = max(0, settings.learning_starts - reused)
+    # Set on every start: a saved model carries the value it was trained with, not this run's.
+    model.learning_starts = max(0, settings.learning_starts - reused)
     if progress_bar is None:
         progress_bar = sys.stderr.isatty()
     callback = None if early_stop is None else _EarlyStopCallback(early_stop)

@@ -145,6 +145,18 @@ def test_replayed_episodes_start_the_buffer_with_rewards_under_the_learned_rewar
     expected = phi(episodes.achieved_goal[0, 1:], episodes.desired_goal[0, 1:]) @ w
     np.testing.assert_allclose(buffer.rewards[:50, 0], expected, atol=1e-5)
     assert buffer.pos == 210  # the replayed transitions, then the learner's own 10
+    save_model(model, tmp_path / "model.zip")
+    warm, _ = train(
+        settings,
+        "PandaReach-v3",
+        50,
+        seed=1,
+        stream=Stream.APPRENTICE_TRAIN,
+        reward_fn=lambda ag, dg: phi(ag, dg) @ w,
+        progress_bar=False,
+        init_from=tmp_path / "model.zip",
+    )
+    assert warm.learning_starts == 150  # the warm start's empty buffer must not inherit the 0
 
 
 def test_a_damaged_episodes_file_is_a_user_error(tmp_path):
