@@ -250,6 +250,12 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
     mu_expert = np.asarray(expert["mu"])
     feature_map = get_feature_map(config.features.map)
     run, cfg = config.run, config.irl
+    reuse = min(config.apprentice.reuse_episodes, cfg.mu_episodes)
+    if reuse * run.horizon > config.apprentice.buffer_size:
+        raise UserError(
+            f"apprentice.reuse_episodes = {reuse} episodes of {run.horizon} steps do not fit "
+            f"apprentice.buffer_size = {config.apprentice.buffer_size}; lower one or raise the other"
+        )
     # Finished iterations are resumed only if they were made under the same parameters.
     params_text = paths.params("learn").read_text(encoding="utf-8")
     stamp = method_dir / "params.toml"
@@ -265,12 +271,6 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
     if done:
         log(f"learn {method}: resuming after {len(done)} finished iteration(s)")
 
-    reuse = min(config.apprentice.reuse_episodes, cfg.mu_episodes)
-    if reuse * run.horizon > config.apprentice.buffer_size:
-        raise UserError(
-            f"apprentice.reuse_episodes = {reuse} episodes of {run.horizon} steps do not fit "
-            f"apprentice.buffer_size = {config.apprentice.buffer_size}; lower one or raise the other"
-        )
     runner = rollout_runner(config)
     staging: dict[int, Path] = {}
     mu_wall: dict[int, float] = {}

@@ -152,6 +152,20 @@ def test_mismatched_expert_features(features_run, tmp_path, capsys, key, value, 
     assert not (run / "irl/projection").exists() or not list((run / "irl/projection").glob("iter_*"))
 
 
+def test_reused_episodes_that_overflow_the_buffer_are_refused_before_any_training(
+    features_run, tmp_path, capsys
+):
+    run = _copy(features_run, tmp_path)
+    overrides = ["--set", "apprentice.buffer_size=300", "--set", "apprentice.reuse_episodes=8"]
+    assert (
+        main(["learn", "--config", SMOKE, "--run-dir", str(run), "--method", "projection", *overrides]) == 2
+    )
+    assert "reuse_episodes = 8 episodes of 50 steps do not fit apprentice.buffer_size = 300" in _one_line(
+        capsys.readouterr().err
+    )
+    assert not (run / "irl/projection").exists()
+
+
 def test_history_of_another_method_or_out_of_order(reference_history, tmp_path):
     path = tmp_path / "history.json"
     path.write_text(json.dumps(reference_history))
