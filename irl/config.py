@@ -32,6 +32,10 @@ def _positive_int(default: int, doc: str) -> Any:
     return _spec(default, "an integer >= 1", lambda v: v >= 1, doc)
 
 
+def _non_negative(default: float, kind: str, doc: str) -> Any:
+    return _spec(default, f"{kind} >= 0", lambda v: v >= 0, doc)
+
+
 def _open_unit(default: float, doc: str) -> Any:
     return _spec(default, "a number in (0, 1)", lambda v: 0 < v < 1, doc)
 
@@ -135,18 +139,16 @@ class ApprenticeConfig(AgentConfig):
         "start apprentice i >= 2 from the earlier apprentice scoring best under w^(i), with a fresh buffer",
     )
     warm_start_timesteps: int = _positive_int(1000, "env steps of a warm-started apprentice")
-    stop_gap: float = _spec(
+    stop_gap: float = _non_negative(
         0.1,
-        "a number >= 0",
-        lambda v: v >= 0,
+        "a number",
         "end an apprentice's training early once w.(mu_E - mu) of its last stop_episodes training episodes "
         "is at most this (unit w); 0 always trains the full budget",
     )
     stop_episodes: int = _positive_int(5, "training episodes behind each early-stop check")
-    reuse_episodes: int = _spec(
+    reuse_episodes: int = _non_negative(
         20,
-        "an integer >= 0",
-        lambda v: v >= 0,
+        "an integer",
         "episodes of iteration 0's random rollouts, rewards recomputed under w, that start the replay "
         "buffer of an apprentice trained from scratch (at most irl.mu_episodes); 0 = none",
     )

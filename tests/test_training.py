@@ -75,19 +75,23 @@ def test_apprentice_never_sees_the_true_reward(monkeypatch):
     assert not np.all(np.isin(batch.rewards.numpy(), [-1.0, 0.0]))  # not the sparse task reward
 
 
-def _train_with(early_stop, timesteps=300):
-    settings = AgentSettings(algo="td3", **{**TINY, "timesteps": timesteps})
-    phi = get_feature_map("reach_rbf")
+def _apprentice(settings, w=None, seed=0, **options):
+    """Train on w . phi of reach_rbf (w all ones unless given)."""
+    phi, w = get_feature_map("reach_rbf"), np.ones(4) if w is None else w
     return train(
         settings,
         "PandaReach-v3",
         50,
-        seed=0,
+        seed=seed,
         stream=Stream.APPRENTICE_TRAIN,
-        reward_fn=lambda ag, dg: phi(ag, dg) @ np.ones(4),
+        reward_fn=lambda ag, dg: phi(ag, dg) @ w,
         progress_bar=False,
-        early_stop=early_stop,
+        **options,
     )
+
+
+def _train_with(early_stop, timesteps=300):
+    return _apprentice(AgentSettings(algo="td3", **{**TINY, "timesteps": timesteps}), early_stop=early_stop)
 
 
 def test_early_stop_ends_training_on_the_first_accepted_window_of_whole_episodes():
@@ -126,16 +130,7 @@ def test_replayed_episodes_start_the_buffer_with_rewards_under_the_learned_rewar
     np.testing.assert_array_equal(replay.action, episodes.action)
     phi, w = get_feature_map("reach_rbf"), np.array([0.5, -0.2, 0.3, 0.1])
     settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 10, "learning_starts": 150})
-    model, metrics = train(
-        settings,
-        "PandaReach-v3",
-        50,
-        seed=0,
-        stream=Stream.APPRENTICE_TRAIN,
-        reward_fn=lambda ag, dg: phi(ag, dg) @ w,
-        progress_bar=False,
-        replay=replay,
-    )
+    model, metrics = _apprentice(settings, w, replay=replay)
     assert metrics["reused_transitions"] == 200 and model.learning_starts == 0  # 150 - 200, floored
     buffer = model.replay_buffer
     np.testing.assert_allclose(buffer.observations["achieved_goal"][:50, 0], episodes.achieved_goal[0, :-1])
@@ -146,16 +141,7 @@ def test_replayed_episodes_start_the_buffer_with_rewards_under_the_learned_rewar
     np.testing.assert_allclose(buffer.rewards[:50, 0], expected, atol=1e-5)
     assert buffer.pos == 210  # the replayed transitions, then the learner's own 10
     save_model(model, tmp_path / "model.zip")
-    warm, _ = train(
-        settings,
-        "PandaReach-v3",
-        50,
-        seed=1,
-        stream=Stream.APPRENTICE_TRAIN,
-        reward_fn=lambda ag, dg: phi(ag, dg) @ w,
-        progress_bar=False,
-        init_from=tmp_path / "model.zip",
-    )
+    warm, _ = _apprentice(settings, w, seed=1, init_from=tmp_path / "model.zip")
     assert warm.learning_starts == 150  # the warm start's empty buffer must not inherit the 0
 
 
