@@ -16,7 +16,7 @@ META_FIELDS = ("schema_version", "env_id", "horizon", "seed")
 
 def save_demos(path: Path, episodes: Episodes, *, env_id: str, seed: int) -> None:
     """Write ``episodes`` with the schema version, env id, horizon and seed, atomically."""
-    arrays = {name: getattr(episodes, name) for name in ARRAY_FIELDS}
+    arrays = episodes.arrays()
     meta = {"schema_version": SCHEMA_VERSION, "env_id": env_id, "horizon": episodes.horizon, "seed": seed}
     write_npz(path, {**arrays, **{k: np.asarray(v) for k, v in meta.items()}})
 

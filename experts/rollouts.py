@@ -69,18 +69,23 @@ class Episodes:
         """(E,) undiscounted true return."""
         return self.true_reward.sum(axis=1)
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every field by name, the arrays themselves (no copies)."""
+        return {name: getattr(self, name) for name in Episodes.__dataclass_fields__}
+
+    def take(self, index: slice | np.ndarray) -> "Episodes":
+        """The episodes ``index`` selects, in that order."""
+        return Episodes(**{name: array[index] for name, array in self.arrays().items()})
+
     @staticmethod
     def concatenate(parts: "list[Episodes]") -> "Episodes":
         fields = Episodes.__dataclass_fields__
         return Episodes(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in fields})
 
-    def first(self, n: int) -> "Episodes":
-        return Episodes(**{name: getattr(self, name)[:n] for name in Episodes.__dataclass_fields__})
-
 
 def save_episodes(path: Path, episodes: Episodes) -> None:
     """Write ``episodes`` as an .npz file, atomically."""
-    write_npz(path, {name: getattr(episodes, name) for name in Episodes.__dataclass_fields__})
+    write_npz(path, episodes.arrays())
 
 
 def load_episodes(path: Path, fix: str) -> Episodes:

@@ -167,12 +167,45 @@ def _strategy_run(source: RunPaths, target: Path, overrides: list[str]) -> tuple
     return prepare_run(target, source.config, overrides)
 
 
-def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, log: Log) -> dict[str, Any]:
-    """Apprentice env steps and seconds until the mixture meets the bar, per training strategy."""
+def _first_mixture_meeting_bar(
+    cfg: Config, paths: RunPaths, method: str, history: dict[str, Any], sizes: BenchSizes
+) -> dict[str, Any] | None:
+    """The first k whose mixture of apprentices 1..k meets the bar, with the steps and seconds spent."""
     from experts.policies import Saved
     from experts.rollouts import RolloutRunner
     from experts.seeding import Stream, episode_seeds
 
+    mu_expert = np.asarray(history["mu_expert"])
+    apprentices = history["iterations"][1:]
+    seeds = episode_seeds(Stream.EVALUATION, cfg.run.seed, sizes.check_episodes)
+    steps = wall = 0.0
+    with RolloutRunner(cfg.run.env_id, cfg.run.horizon, workers=cfg.compute.workers) as runner:
+        for k, it in enumerate(apprentices, start=1):
+            steps += it["metrics"]["timesteps"]
+            wall += it["metrics"]["train_wall_s"] + (it["metrics"].get("mu_wall_s") or 0.0)
+            mus = np.stack([a["mu"] for a in apprentices[:k]])
+            lam = mixture_weights(mu_expert, mus)
+            distance = float(np.linalg.norm(mu_expert - lam @ mus) / np.linalg.norm(mu_expert))
+            if distance > QUALITY_DISTANCE:
+                continue  # no need to roll the mixture out
+            specs = [
+                Saved(paths.iteration_dir(method, a["index"]) / "apprentice.zip") for a in apprentices[:k]
+            ]
+            rng = np.random.default_rng([cfg.run.seed, k])
+            success = float(mixture_episodes(runner, specs, lam, seeds, rng).final_success.mean())
+            if success >= QUALITY_SUCCESS:
+                return {
+                    "iteration": k,
+                    "apprentice_env_steps": int(steps),
+                    "wall_s": round(wall, 2),
+                    "relative_distance": distance,
+                    "success": success,
+                }
+    return None
+
+
+def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, log: Log) -> dict[str, Any]:
+    """Apprentice env steps and seconds until the mixture meets the bar, per training strategy."""
     require(paths.expert_features, "features")
     results: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -182,53 +215,29 @@ def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, l
             run_learn(cfg, run_paths, method, force=True, log=lambda m: None)
             loop_s = time.perf_counter() - start
             history = load_history(run_paths.history(method), method)
-            mu_expert = np.asarray(history["mu_expert"])
-            apprentices = history["iterations"][1:]
-            seeds = episode_seeds(Stream.EVALUATION, cfg.run.seed, sizes.check_episodes)
-            steps = wall = 0.0
-            met = None
-            with RolloutRunner(cfg.run.env_id, cfg.run.horizon, workers=cfg.compute.workers) as runner:
-                for k, it in enumerate(apprentices, start=1):
-                    steps += it["metrics"]["timesteps"]
-                    wall += it["metrics"]["train_wall_s"] + (it["metrics"].get("mu_wall_s") or 0.0)
-                    mus = np.stack([a["mu"] for a in apprentices[:k]])
-                    lam = mixture_weights(mu_expert, mus)
-                    distance = float(np.linalg.norm(mu_expert - lam @ mus) / np.linalg.norm(mu_expert))
-                    specs = [
-                        Saved(run_paths.iteration_dir(method, a["index"]) / "apprentice.zip")
-                        for a in apprentices[:k]
-                    ]
-                    rng = np.random.default_rng([cfg.run.seed, k])
-                    success = float(mixture_episodes(runner, specs, lam, seeds, rng).final_success.mean())
-                    if met is None and success >= QUALITY_SUCCESS and distance <= QUALITY_DISTANCE:
-                        met = {
-                            "iteration": k,
-                            "apprentice_env_steps": int(steps),
-                            "wall_s": round(wall, 2),
-                            "relative_distance": distance,
-                            "success": success,
-                        }
+            met = _first_mixture_meeting_bar(cfg, run_paths, method, history, sizes)
             results[name] = {
                 "bar_met": met,
-                "iterations": len(apprentices),
+                "iterations": len(history["iterations"]) - 1,
                 "stop_reason": history["stop_reason"],
-                "total_apprentice_env_steps": int(steps),
+                "total_apprentice_env_steps": history["apprentice_env_steps"],
                 "total_wall_s": round(loop_s, 2),
             }
             log(
-                f"bench irl {name}: bar met {met}, loop {history['stop_reason']} after {len(apprentices)} "
-                f"apprentice(s), {int(steps)} env steps, {loop_s:.0f} s"
+                f"bench irl {name}: bar met {met}, loop {history['stop_reason']} after "
+                f"{results[name]['iterations']} apprentice(s), {history['apprentice_env_steps']} env steps, "
+                f"{loop_s:.0f} s"
             )
-    scratch, warm = results["from_scratch"], results["project"]
-    if scratch["bar_met"] and warm["bar_met"]:
+    scratch, project = results["from_scratch"], results["project"]
+    if scratch["bar_met"] and project["bar_met"]:
         results["ratio_env_steps_to_bar"] = (
-            warm["bar_met"]["apprentice_env_steps"] / scratch["bar_met"]["apprentice_env_steps"]
+            project["bar_met"]["apprentice_env_steps"] / scratch["bar_met"]["apprentice_env_steps"]
         )
-        results["ratio_wall_to_bar"] = warm["bar_met"]["wall_s"] / scratch["bar_met"]["wall_s"]
+        results["ratio_wall_to_bar"] = project["bar_met"]["wall_s"] / scratch["bar_met"]["wall_s"]
     results["ratio_total_env_steps"] = (
-        warm["total_apprentice_env_steps"] / scratch["total_apprentice_env_steps"]
+        project["total_apprentice_env_steps"] / scratch["total_apprentice_env_steps"]
     )
-    results["ratio_total_wall"] = warm["total_wall_s"] / scratch["total_wall_s"]
+    results["ratio_total_wall"] = project["total_wall_s"] / scratch["total_wall_s"]
     return results
 
 

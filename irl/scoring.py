@@ -38,7 +38,7 @@ def mixture_episodes(runner: Any, policies: list[Any], lam: np.ndarray, seeds: n
             order.append(mine)
     episodes = Episodes.concatenate(parts)
     restore = np.argsort(np.concatenate(order))
-    return Episodes(**{name: getattr(episodes, name)[restore] for name in Episodes.__dataclass_fields__})
+    return episodes.take(restore)
 
 
 def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None:

@@ -342,7 +342,7 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
         mu_wall[index] = round(time.perf_counter() - started, 3)
         if index == 0 and reuse > 0:
             staging[0] = make_staging_dir(paths.iteration_dir(method, 0))
-            save_episodes(staging[0] / RANDOM_EPISODES, episodes.first(reuse))
+            save_episodes(staging[0] / RANDOM_EPISODES, episodes.take(slice(reuse)))
         return estimate.mu, estimate.stderr
 
     def on_iteration(iteration: Iteration) -> None:
