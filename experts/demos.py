@@ -5,9 +5,9 @@ from pathlib import Path
 
 import numpy as np
 
+from common.errors import UserError
+from common.files import write_npz
 from experts.rollouts import Episodes
-from irl.artifacts import write_npz
-from irl.errors import UserError
 
 SCHEMA_VERSION = 1
 ARRAY_FIELDS = ("observation", "achieved_goal", "desired_goal", "action", "true_reward", "success", "seeds")

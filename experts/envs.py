@@ -11,8 +11,8 @@ import gymnasium as gym
 import numpy as np
 import panda_gym  # noqa: F401  (registers the Panda envs)
 
+from common.errors import UserError
 from experts.seeding import Stream, draw_seeds, stream_rng
-from irl.errors import UserError
 
 _LIBC = ctypes.CDLL(None)
 

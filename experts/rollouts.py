@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from common.errors import UserError
+from common.files import write_npz
 from experts.envs import TRUE_REWARD, TRUE_SUCCESS, make_env
 from experts.policies import PolicySpec
 from experts.seeding import Stream
-from irl.artifacts import write_npz
-from irl.errors import UserError
 
 
 @dataclass(frozen=True)

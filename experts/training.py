@@ -19,12 +19,41 @@ from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckA
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from common.errors import NumericalError, UserError
+from common.files import atomic_path
 from experts.envs import make_env
 from experts.rollouts import Episodes
 from experts.seeding import Stream
-from irl.errors import NumericalError, UserError
 
-ALGORITHMS: dict[str, type[TD3]] = {"td3": TD3, "ddpg": DDPG}  # DDPG subclasses TD3
+
+class _PolicyWarmup:
+    """An off-policy algorithm that can act with its own (noisy) policy before ``learning_starts``.
+
+    SB3 uses ``learning_starts`` both to delay updates and to act uniformly at random until then. A
+    warm-started learner must still delay updates (its fresh HER buffer needs a finished episode), but
+    random actions would throw away what it starts from and fill the early-stop window with noise.
+    """
+
+    random_warmup = True
+
+    def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> Any:
+        return super()._sample_action(  # type: ignore[misc]
+            learning_starts if self.random_warmup else 0, action_noise, n_envs
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "random_warmup"]  # type: ignore[misc]
+
+
+class _TD3(_PolicyWarmup, TD3):
+    pass
+
+
+class _DDPG(_PolicyWarmup, DDPG):
+    pass
+
+
+ALGORITHMS: dict[str, type[TD3]] = {"td3": _TD3, "ddpg": _DDPG}  # DDPG subclasses TD3
 
 
 @dataclass(frozen=True)
@@ -131,6 +160,23 @@ def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
     )
 
 
+def start_from_policy(model: BaseAlgorithm, path: Path) -> None:
+    """Copy the networks (actor, critic and their targets) of the model saved at ``path`` into ``model``.
+
+    Only the weights travel: learning rate, batch size, tau, noise and the rest stay those ``model`` was
+    built with, and its optimiser starts fresh. The model acts with its policy from the first step.
+    """
+    saved = load_model(path)
+    try:
+        model.policy.load_state_dict(saved.policy.state_dict())
+    except RuntimeError as exc:
+        raise UserError(
+            f"model file {path} has other networks than [apprentice] asks for ({str(exc).splitlines()[0]}); "
+            "rerun `irl learn --force`"
+        ) from None
+    model.random_warmup = False  # type: ignore[attr-defined]
+
+
 def training_env(
     env_id: str,
     horizon: int,
@@ -193,20 +239,18 @@ def train(
 
     With ``reward_fn`` the env's reward and ``compute_reward`` are replaced by it (apprentice training);
     without, the learner optimises the true task reward (expert training). With ``init_from`` the
-    networks start from that saved model (a warm start) with a fresh replay buffer, so no reward of an
-    earlier w is ever replayed. With ``early_stop``, ``settings.timesteps`` is a cap: training ends as
-    soon as the rule accepts the latest episodes, and the metrics report the env steps actually taken.
+    networks start from that saved model (a warm start): every hyperparameter comes from ``settings``,
+    the optimiser and the replay buffer start fresh (so no reward of an earlier w is ever replayed), and
+    the learner acts with its own noisy policy from the first step. With ``early_stop``,
+    ``settings.timesteps`` is a cap: training ends as soon as the rule accepts the latest episodes, and
+    the metrics report the env steps actually taken.
     With ``replay`` (episodes already collected, e.g. the loop's random rollouts) the buffer starts with
     their transitions under ``reward_fn``; they count towards ``learning_starts``.
     """
     env = training_env(env_id, horizon, stream, seed, reward_fn)
-    if init_from is None:
-        model = build_model(settings, env, seed)
-    else:
-        torch.set_num_threads(1)
-        model = ALGORITHMS[settings.algo].load(init_from, env=env, device="cpu")
-        model.set_random_seed(seed)
-        model.action_noise = _action_noise(settings, env.action_space)
+    model = build_model(settings, env, seed)
+    if init_from is not None:
+        start_from_policy(model, init_from)
     assert isinstance(model, OffPolicyAlgorithm)
     reused = 0
     if replay is not None:
@@ -269,7 +313,5 @@ def _load_any(path: Path) -> BaseAlgorithm:
 
 def save_model(model: BaseAlgorithm, path: Path) -> None:
     """Save an SB3 model to ``path`` atomically."""
-    from irl.artifacts import atomic_path
-
     with atomic_path(path) as tmp, open(tmp, "wb") as handle:
         model.save(handle)

@@ -1,23 +1,10 @@
-"""Apprenticeship learning via inverse RL (Abbeel & Ng, ICML 2004): the IRL steps and their loop.
+"""Apprenticeship learning via inverse RL (Abbeel & Ng, ICML 2004) on panda-gym's Panda arm.
 
-The maths here depends on numpy and cvxpy only; SB3 is wired in by :mod:`irl.stages`.
+- :mod:`irl.maths`: max-margin, projection, the mixture QP and the loop (numpy, cvxpy, ``features``);
+- :mod:`irl.pipeline`: the run folder, content-based freshness and one module per stage, wiring the
+  simulator layer (``experts``) into the maths;
+- :mod:`irl.report`: tables and figures (the only user of matplotlib);
+- :mod:`irl.cli`, :mod:`irl.config`, :mod:`irl.bench`: the command line, its configuration, benchmarks.
+
+This file imports nothing, so ``import irl.config`` costs no solver, simulator or plotting library.
 """
-
-from irl.errors import NumericalError, SolverError, UserError
-from irl.loop import METHODS, Iteration, LoopResult, run_irl
-from irl.max_margin import max_margin_weights
-from irl.mixture import mixture_weights
-from irl.projection import projection_weights
-
-__all__ = [
-    "METHODS",
-    "Iteration",
-    "LoopResult",
-    "NumericalError",
-    "SolverError",
-    "UserError",
-    "max_margin_weights",
-    "mixture_weights",
-    "projection_weights",
-    "run_irl",
-]

@@ -17,13 +17,24 @@ from typing import Any
 
 import numpy as np
 
-from irl.artifacts import write_json
+from common.files import write_json
+from experts.envs import make_env
+from experts.policies import Saved, SB3Policy
+from experts.rollouts import RolloutRunner
+from experts.seeding import Stream, episode_seeds
+from experts.training import build_model, save_model, training_env
 from irl.config import Config
-from irl.history import load_history
-from irl.mixture import mixture_weights
-from irl.rundir import RunPaths, prepare_run
-from irl.scoring import mixture_episodes
-from irl.stages import Log, require, run_demos, run_expert, run_features, run_learn
+from irl.maths.mixture import mixture_weights
+from irl.pipeline.demos import run_demos
+from irl.pipeline.evaluate import mixture_episodes
+from irl.pipeline.expert import run_expert
+from irl.pipeline.features import run_features
+from irl.pipeline.freshness import Log
+from irl.pipeline.history import load_history
+from irl.pipeline.learn import run_learn
+from irl.pipeline.records import require
+from irl.pipeline.rundir import RunPaths, prepare_run
+from irl.pipeline.wiring import agent_settings
 
 QUALITY_SUCCESS, QUALITY_DISTANCE = (
     0.9,
@@ -45,13 +56,6 @@ QUICK = BenchSizes(rollout_episodes=16, expert_check_every=100, expert_max_steps
 
 def bench_rollouts(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any]:
     """Env steps/s of a one-env loop and of the project's estimator, same untrained TD3 policy."""
-    from experts.envs import make_env
-    from experts.policies import Saved, SB3Policy
-    from experts.rollouts import RolloutRunner
-    from experts.seeding import Stream, episode_seeds
-    from experts.training import build_model, save_model, training_env
-    from irl.stages import agent_settings
-
     run = config.run
     seeds = episode_seeds(Stream.EVALUATION, run.seed, sizes.rollout_episodes)
     with tempfile.TemporaryDirectory() as tmp:
@@ -95,12 +99,6 @@ def bench_rollouts(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any
 
 def bench_expert(config: Config, algo: str, sizes: BenchSizes, log: Log) -> dict[str, Any]:
     """Train in chunks; after each, score deterministically; stop at the first success >= 0.95."""
-    from experts.policies import Saved
-    from experts.rollouts import RolloutRunner
-    from experts.seeding import Stream, episode_seeds
-    from experts.training import build_model, save_model, training_env
-    from irl.stages import agent_settings
-
     run = config.run
     settings = agent_settings(dataclasses.replace(config.expert, algo=algo), config.expert.gamma)
     model = build_model(
@@ -171,10 +169,6 @@ def _first_mixture_meeting_bar(
     cfg: Config, paths: RunPaths, method: str, history: dict[str, Any], sizes: BenchSizes
 ) -> dict[str, Any] | None:
     """The first k whose mixture of apprentices 1..k meets the bar, with the steps and seconds spent."""
-    from experts.policies import Saved
-    from experts.rollouts import RolloutRunner
-    from experts.seeding import Stream, episode_seeds
-
     mu_expert = np.asarray(history["mu_expert"])
     apprentices = history["iterations"][1:]
     seeds = episode_seeds(Stream.EVALUATION, cfg.run.seed, sizes.check_episodes)

@@ -1,15 +1,27 @@
-"""The ``irl`` command: one subcommand per pipeline stage, errors as one line and exit code 2."""
+"""The ``irl`` command: one subcommand per pipeline stage, errors as one line and exit code 2.
+
+Only the config is read before a command's own stage module is imported, so a config mistake answers
+without loading torch, SB3, the simulator, cvxpy or matplotlib.
+"""
 
 import argparse
+import signal
 import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
+from typing import TYPE_CHECKING, Any
 
-from irl.errors import UserError
-from irl.loop import METHODS
+from common.errors import UserError
+from irl.maths.methods import METHODS
+
+if TYPE_CHECKING:
+    from irl.config import Config
+    from irl.pipeline.rundir import RunPaths
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USER = 0, 1, 2
+EXIT_SIGNAL = 128  # plus the signal number, as shells report a process killed by a signal
 
 
 def _log(message: str) -> None:
@@ -83,9 +95,42 @@ def _run_dir(args: argparse.Namespace) -> Path:
     raise UserError("pass --run-dir DIR (or --config CONFIG to use runs/<config name>)")
 
 
+def _stage_steps(stage: str, config: "Config", paths: "RunPaths", args: argparse.Namespace) -> list[Callable]:
+    """The functions one stage runs, importing only that stage's module."""
+    force, log = args.force, _log
+    if stage == "expert":
+        from irl.pipeline.expert import run_expert
+
+        return [lambda: run_expert(config, paths, force, log)]
+    if stage == "demos":
+        from irl.pipeline.demos import run_demos
+
+        return [lambda: run_demos(config, paths, force, log)]
+    if stage == "features":
+        from irl.pipeline.features import run_features
+
+        return [lambda: run_features(config, paths, force, log)]
+    if stage == "learn":
+        from irl.pipeline.learn import run_learn, write_irl_summary
+
+        methods = [args.method] if getattr(args, "method", None) else list(config.irl.methods)
+        return [lambda m=m: run_learn(config, paths, m, force, log) for m in methods] + [
+            lambda: write_irl_summary(config, paths)
+        ]
+    if stage == "evaluate":
+        from irl.pipeline.evaluate import run_evaluate
+
+        return [lambda: run_evaluate(config, paths, force, log)]
+    from irl.report.stage import run_report
+
+    return [lambda: run_report(config, paths, force, log)]
+
+
+PIPELINE = ("expert", "demos", "features", "learn", "evaluate", "report")
+
+
 def run(args: argparse.Namespace) -> None:
-    from irl import report, scoring, stages
-    from irl.rundir import prepare_run
+    from irl.pipeline.rundir import prepare_run
 
     if args.stage == "bench":
         from irl.bench import run_bench
@@ -98,28 +143,34 @@ def run(args: argparse.Namespace) -> None:
         _log(f"configure: {paths.config} and {paths.params('expert').parent}/ record the config")
         return None
     if args.stage == "status":
-        for stage, state in stages.stage_status(config, paths).items():
+        from irl.pipeline.freshness import stage_status
+
+        for stage, state in stage_status(config, paths).items():
             _log(f"{stage}: {state}")
         return None
-    force, log = args.force, _log
-    methods = [args.method] if getattr(args, "method", None) else list(config.irl.methods)
-    steps: dict[str, list[Callable[[], None]]] = {
-        "expert": [lambda: stages.run_expert(config, paths, force, log)],
-        "demos": [lambda: stages.run_demos(config, paths, force, log)],
-        "features": [lambda: stages.run_features(config, paths, force, log)],
-        "learn": [lambda m=m: stages.run_learn(config, paths, m, force, log) for m in methods]
-        + [lambda: stages.write_irl_summary(config, paths)],
-        "evaluate": [lambda: scoring.run_evaluate(config, paths, force, log)],
-        "report": [lambda: report.run_report(config, paths, force, log)],
-    }
-    order = list(steps) if args.stage == "pipeline" else [args.stage]
-    for stage in order:
-        for step in steps[stage]:
+    for stage in PIPELINE if args.stage == "pipeline" else (args.stage,):
+        for step in _stage_steps(stage, config, paths, args):
             step()
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C: finished work is kept and the process exits 128 + 15."""
+
+
+def _on_signal(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
+
+
+def _handle_interruptions() -> dict[int, Any]:
+    """Turn SIGINT and SIGTERM into exceptions whatever the parent did (a shell that starts a job in
+    the background without job control hands it SIGINT ignored, which Python would keep); return the
+    handlers they replace."""
+    return {signum: signal.signal(signum, _on_signal) for signum in (signal.SIGINT, signal.SIGTERM)}
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    previous = _handle_interruptions()
     try:
         run(args)
     except UserError as exc:
@@ -127,14 +178,17 @@ def main(argv: list[str] | None = None) -> int:
             traceback.print_exc()
         _log(f"error: {exc}")
         return EXIT_USER
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         _log("interrupted: finished work is kept; rerun the same command to resume")
-        return 130
+        return EXIT_SIGNAL + (signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT)
     except Exception as exc:  # noqa: BLE001  (the one place unexpected errors are reported)
         if args.debug:
             traceback.print_exc()
         _log(f"internal error: {type(exc).__name__}: {exc}; rerun with --debug for the traceback")
         return EXIT_UNEXPECTED
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     return EXIT_OK
 
 

@@ -10,9 +10,9 @@ from typing import Any
 
 import tomli_w
 
+from common.errors import UserError
 from features import FEATURE_MAPS
-from irl.errors import UserError
-from irl.loop import METHODS
+from irl.maths.methods import METHODS
 
 SUPPORTED_ENVS = ("PandaReach-v3", "PandaReachDense-v3")
 RL_ALGOS = ("td3", "ddpg")

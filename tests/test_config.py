@@ -1,7 +1,7 @@
 import pytest
+from common.errors import UserError
 
 from irl.config import Config, apply_override, load_config
-from irl.errors import UserError
 from tests.conftest import CONFIGS
 
 

@@ -2,12 +2,12 @@ import zipfile
 
 import numpy as np
 import pytest
+from common.errors import UserError
 
 from experts.demos import ARRAY_FIELDS, load_demos, save_demos
 from experts.policies import Scripted
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
-from irl.errors import UserError
 
 
 @pytest.fixture(scope="module")

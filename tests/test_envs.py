@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
+from common.errors import UserError
 
 from experts.envs import TRUE_REWARD, make_env
 from experts.policies import Random, Saved, Scripted, ScriptedReacher
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, stream_of
-from irl.errors import UserError
 
 
 def _goals(env, resets, seed=None):

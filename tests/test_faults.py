@@ -10,15 +10,16 @@ import subprocess
 import sys
 import time
 
+import irl.maths.solver
 import numpy as np
 import pytest
+from common.files import write_json, write_npz
+from common.errors import UserError
+from irl.pipeline.history import load_history
 
-import irl.solver
-from irl import NumericalError, run_irl
-from irl.artifacts import write_json, write_npz
+from common.errors import NumericalError
+from irl.maths.loop import run_irl
 from irl.cli import main
-from irl.errors import UserError
-from irl.history import load_history
 from tests.conftest import CONFIGS, ROOT
 
 SMOKE = str(CONFIGS / "smoke.toml")
@@ -62,34 +63,87 @@ def _one_line(err):
 # 1. Interruption ----------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGKILL, -signal.SIGKILL)])
-def test_killed_learn_resumes_to_the_same_history(features_run, reference_history, tmp_path, sig, code):
-    run = _copy(features_run, tmp_path)
+# The child runs the real `irl learn`, with training wrapped so that once apprentice 2 is trained (its
+# iteration not yet committed) it says so in a marker file and waits: the signal provably lands inside
+# iteration 2, however loaded the machine is.
+CHILD = """
+import sys, time
+from pathlib import Path
+
+import irl.pipeline.learn as learn
+from irl.cli import main
+
+marker, real_train, calls = Path(sys.argv[1]), learn.train, []
+
+
+def train_then_wait_in_iteration_2(*args, **kwargs):
+    trained = real_train(*args, **kwargs)
+    calls.append(1)
+    if len(calls) == 2:
+        marker.write_text("inside iteration 2")
+        while True:
+            time.sleep(0.1)
+    return trained
+
+
+learn.train = train_then_wait_in_iteration_2
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as a shell without job control starts a background job
+
+
+def _interrupt_inside_iteration_2(run, sig, preexec_fn=None):
+    """Start `irl learn` in a child, signal it once it is inside iteration 2; return (exit code, stderr)."""
+    marker = run.parent / f"{run.name}.marker"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "irl.cli", "learn", "--run-dir", str(run), "--method", "projection"]
-    proc = subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, text=True)
-    first = run / "irl/projection/iter_001"
-    deadline = time.monotonic() + 120
-    while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert proc.poll() is None, "learn finished before it could be interrupted"
-    proc.send_signal(sig)  # iteration 2 is in progress
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == code
-    if sig == signal.SIGINT:
-        assert "rerun the same command to resume" in err
-    assert not (run / "irl/projection/history.json").exists()
-    for folder in (run / "irl/projection").glob("iter_*"):  # finished folders are complete
+    cmd = [sys.executable, "-c", CHILD, str(marker), "learn", "--run-dir", str(run), "--method", "projection"]
+    proc = subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, text=True, preexec_fn=preexec_fn)
+    deadline = time.monotonic() + 300
+    while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert marker.exists() and proc.poll() is None, "learn never reached iteration 2"
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("sig", "code", "preexec_fn"),
+    [
+        (signal.SIGINT, 130, None),
+        (signal.SIGINT, 130, _ignore_sigint),
+        (signal.SIGTERM, 143, None),
+        (signal.SIGKILL, -signal.SIGKILL, None),
+    ],
+    ids=["sigint", "sigint-ignored-by-parent", "sigterm", "sigkill"],
+)
+def test_killed_learn_resumes_to_the_same_history(
+    features_run, reference_history, tmp_path, sig, code, preexec_fn
+):
+    run = _copy(features_run, tmp_path)
+    returncode, err = _interrupt_inside_iteration_2(run, sig, preexec_fn)
+    assert returncode == code, err
+    if sig != signal.SIGKILL:
+        assert "rerun the same command to resume" in err and "Traceback" not in err
+    method_dir = run / "irl/projection"
+    assert not (method_dir / "history.json").exists()
+    assert sorted(p.name for p in method_dir.glob("iter_*")) == ["iter_000", "iter_001"]
+    for folder in method_dir.glob("iter_*"):  # finished folders are complete
         assert {"w.json", "mu.json", "metrics.json"} <= {p.name for p in folder.iterdir()}
     assert main(["learn", "--run-dir", str(run), "--method", "projection"]) == 0
-    resumed = json.loads((run / "irl/projection/history.json").read_text())
-    assert not list((run / "irl/projection").glob(".*.tmp")), "leftover temporary folders are cleaned up"
+    resumed = json.loads((method_dir / "history.json").read_text())
+    assert not list(method_dir.glob(".*.tmp")), "leftover temporary folders are cleaned up"
     assert len(resumed["iterations"]) == len(reference_history["iterations"])
     for a, b in zip(resumed["iterations"][1:], reference_history["iterations"][1:], strict=True):
         np.testing.assert_allclose(a["w"], b["w"], atol=1e-6)
         np.testing.assert_allclose(a["mu"], b["mu"], atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_gap_in_the_iteration_folders_redoes_what_follows(features_run, reference_history, tmp_path):
     run = _copy(features_run, tmp_path)
     assert main(["learn", "--run-dir", str(run), "--method", "projection"]) == 0
@@ -203,7 +257,7 @@ def test_solver_failure_stops_with_one_line_and_keeps_finished_iterations(
     features_run, tmp_path, capsys, monkeypatch
 ):
     run = _copy(features_run, tmp_path)
-    monkeypatch.setattr(irl.solver, "SOLVER", "MOSEK")  # not installed: cvxpy refuses to solve
+    monkeypatch.setattr(irl.maths.solver, "SOLVER", "MOSEK")  # not installed: cvxpy refuses to solve
     assert main(["learn", "--run-dir", str(run), "--method", "max-margin"]) == 2
     line = _one_line(capsys.readouterr().err)
     assert "max-margin weights: solver MOSEK failed" in line
@@ -246,6 +300,7 @@ def test_nan_reward_weights_stop_the_loop():
 # 5. Reproducibility --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_same_seed_same_demos_mu_and_weights_other_seed_other_goals(
     features_run, reference_history, tmp_path
 ):

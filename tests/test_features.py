@@ -3,6 +3,7 @@ import pytest
 
 from features import (
     FEATURE_MAPS,
+    LinearReward,
     UnknownFeatureMapError,
     estimate_feature_expectations,
     get_feature_map,
@@ -86,3 +87,30 @@ def test_feature_expectations_discount_order_and_stderr():
 def test_feature_expectations_reject_bad_input(phi, gamma):
     with pytest.raises(ValueError):
         estimate_feature_expectations(phi, gamma)
+
+
+def test_linear_reward_is_never_positive_and_zero_at_the_goal_only_for_non_negative_w():
+    phi = get_feature_map("reach_rbf")
+    rng = np.random.default_rng(0)
+    goals = rng.uniform(-0.15, 0.15, size=(500, 3))
+    reached = goals + rng.normal(0, 0.1, size=(500, 3))
+    positive = LinearReward.for_apprentice(phi, np.array([2.0, 1.0, 0.5, 0.5]))
+    assert np.linalg.norm(positive.w) == pytest.approx(1.0)
+    assert positive(goals, goals) == pytest.approx(np.zeros(500))  # the best reward, at the goal
+    assert np.all(positive(reached, goals) <= 1e-12)
+    mixed = LinearReward.for_apprentice(phi, np.array([1.0, -0.5, 0.5, -0.2]))
+    rewards = np.concatenate([mixed(reached, goals), mixed(goals, goals)])
+    assert np.all(rewards <= 1e-12) and rewards.max() < -0.1  # an upper bound, not reached
+    with pytest.raises(ValueError, match="not all 0"):
+        LinearReward.for_apprentice(phi, np.zeros(4))
+
+
+def test_linear_reward_gap_to_the_expert_is_w_dot_mu_difference():
+    phi, gamma = get_feature_map("reach_rbf"), 0.95
+    reward = LinearReward.for_apprentice(phi, np.ones(4))
+    goal = np.full((3, 51, 3), 0.1)
+    mu_on_goal = np.full(4, 1 - gamma**50)  # phi = 1 everywhere: (1 - gamma) sum_{t < T} gamma^t
+    for gap in (-0.5, 0.099, 0.101):
+        assert reward.gap_to(mu_on_goal + gap * reward.w, goal, goal, gamma) == pytest.approx(gap)
+    far = goal + 1.0  # phi ~ 0: the whole of w . mu_E is missing
+    assert reward.gap_to(mu_on_goal, far, goal, gamma) == pytest.approx(reward.w @ mu_on_goal, abs=1e-6)

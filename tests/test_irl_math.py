@@ -1,10 +1,13 @@
 import cvxpy as cp
 import numpy as np
 import pytest
+from irl.maths.projection import projected_mu_bar
+from irl.maths.solver import solve
 
-from irl import SolverError, max_margin_weights, mixture_weights, projection_weights
-from irl.projection import projected_mu_bar
-from irl.solver import solve
+from common.errors import SolverError
+from irl.maths.max_margin import max_margin_weights
+from irl.maths.mixture import mixture_weights
+from irl.maths.projection import projection_weights
 
 
 def test_max_margin_single_point_is_the_direction_to_the_expert():
@@ -98,20 +101,3 @@ def test_solver_failure_is_a_clear_error():
     x = cp.Variable()
     with pytest.raises(SolverError, match="infeasible"):
         solve(cp.Problem(cp.Minimize(x), [x >= 1, x <= 0]), "test problem")
-
-
-def test_apprentice_early_stop_accepts_episodes_within_stop_gap_of_the_expert_under_w():
-    from irl.config import Config
-    from irl.stages import matches_expert_under
-
-    config = Config()
-    config.apprentice.stop_gap = 0.1
-    goal = np.full((3, 51, 3), 0.1)
-    on_goal = goal.copy()  # phi = 1 for every feature at every step
-    far = goal + 1.0  # phi ~ 0
-    w_unit = np.full(4, 0.5)
-    mu_on_goal = np.full(4, 1 - config.features.gamma**50)  # (1 - gamma) sum_{t < T} gamma^t
-    for gap, accepted in ((-0.5, True), (0.099, True), (0.101, False)):
-        rule = matches_expert_under(w_unit, mu_on_goal + gap * w_unit, config)
-        assert rule(on_goal, goal) is accepted
-    assert matches_expert_under(w_unit, mu_on_goal, config)(far, goal) is False

@@ -1,35 +1,101 @@
-"""The dependency direction of the design: features <- irl maths; SB3 and the simulator only in experts."""
+"""The dependency direction of the design, from numpy up to the command line.
+
+common, features (numpy) <- irl.maths (+ cvxpy) <- experts (+ SB3, torch, the simulator; never irl)
+<- irl.pipeline, irl.bench, irl.cli <- irl.report (+ matplotlib, nowhere else).
+"""
 
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from tests.conftest import ROOT
 
-HEAVY = {"stable_baselines3", "torch", "gymnasium", "panda_gym", "pybullet", "experts"}
-# The composition root may import experts, lazily.
-COMPOSITION = {"cli.py", "stages.py", "scoring.py", "bench.py"}
+STDLIB = set(sys.stdlib_module_names)
+SIMULATOR = {"stable_baselines3", "torch", "gymnasium", "panda_gym", "pybullet", "experts"}
 
 
-def _top_level_imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text(encoding="utf-8"))
+def _imports(path: Path) -> set[str]:
+    """Every module a file imports, at any depth (lazy imports count), as dotted names."""
     names = set()
-    for node in ast.walk(tree):
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
-            names |= {a.name.split(".")[0] for a in node.names}
+            names |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module.split(".")[0])
+            names.add(node.module)
     return names
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "features").glob("*.py")), ids=lambda p: p.name)
-def test_features_use_numpy_only(path):
-    assert _top_level_imports(path) - {"numpy", "features", "collections", "dataclasses"} == set()
+def _outside(names: set[str], allowed: set[str]) -> set[str]:
+    """The names that are neither the standard library nor inside one of the ``allowed`` packages."""
+    return {
+        n
+        for n in names
+        if n.split(".")[0] not in STDLIB and not any(n == a or n.startswith(a + ".") for a in allowed)
+    }
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "irl").glob("*.py")), ids=lambda p: p.name)
-def test_irl_maths_never_touches_sb3_or_the_simulator(path):
-    if path.name in COMPOSITION:
-        pytest.skip("composition root")
-    assert _top_level_imports(path) & HEAVY == set()
+def _files(*parts: str) -> list[Path]:
+    return sorted((ROOT.joinpath(*parts)).rglob("*.py"))
+
+
+def _ids(path: Path) -> str:
+    return str(path.relative_to(ROOT))
+
+
+@pytest.mark.parametrize("path", _files("common") + _files("features"), ids=_ids)
+def test_the_bottom_layers_use_numpy_only(path):
+    assert _outside(_imports(path), {"numpy", "common", "features"}) == set()
+
+
+@pytest.mark.parametrize("path", _files("irl", "maths"), ids=_ids)
+def test_irl_maths_needs_only_numpy_cvxpy_and_features(path):
+    assert _outside(_imports(path), {"numpy", "cvxpy", "common", "features", "irl.maths"}) == set()
+
+
+@pytest.mark.parametrize("path", _files("experts"), ids=_ids)
+def test_the_simulator_layer_never_imports_irl(path):
+    allowed = {"numpy", "common", "features", "experts", "torch", "stable_baselines3", "gymnasium"}
+    assert _outside(_imports(path), allowed | {"panda_gym", "pybullet"}) == set()
+
+
+@pytest.mark.parametrize("path", _files("irl"), ids=_ids)
+def test_matplotlib_only_in_the_report_and_the_simulator_only_in_the_pipeline(path):
+    imported = {n.split(".")[0] for n in _imports(path)}
+    if "report" not in path.relative_to(ROOT).parts:
+        assert "matplotlib" not in imported
+    if path.parent.name not in ("pipeline",) and path.name not in ("bench.py",):
+        assert imported & SIMULATOR == set()
+
+
+def test_the_layering_check_sees_an_import_of_irl_in_experts(tmp_path):
+    """The checks above are live: a file like experts/ that imports irl fails them."""
+    bad = tmp_path / "bad.py"
+    bad.write_text("def f():\n    from irl.config import Config\n    import numpy\n")
+    assert _outside(_imports(bad), {"numpy", "experts"}) == {"irl.config"}
+
+
+def _loaded_after(code: str) -> set[str]:
+    """Top-level packages in sys.modules after running ``code`` in a fresh interpreter."""
+    probe = code + "\nimport sys; print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    return set(done.stdout.split())
+
+
+def test_the_simulator_layer_loads_neither_cvxpy_nor_irl():
+    loaded = _loaded_after("import experts.envs, experts.rollouts, experts.training")
+    assert {"cvxpy", "irl", "matplotlib"} & loaded == set()
+
+
+def test_a_config_error_answers_before_torch_sb3_or_matplotlib_load(tmp_path):
+    code = (
+        "from irl.cli import main\n"
+        f"assert main(['expert', '--config', {str(tmp_path / 'missing.toml')!r}, '--run-dir', "
+        f"{str(tmp_path / 'run')!r}]) == 2"
+    )
+    loaded = _loaded_after(code)
+    assert {"torch", "stable_baselines3", "matplotlib", "pybullet", "cvxpy"} & loaded == set()

@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from irl import METHODS, mixture_weights, run_irl
+from irl.maths.loop import run_irl
+from irl.maths.methods import METHODS
+from irl.maths.mixture import mixture_weights
 
 SIZE, GAMMA = 5, 0.9
 MOVES = [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)]

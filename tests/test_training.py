@@ -2,13 +2,13 @@
 
 import numpy as np
 import pytest
+from common.errors import UserError
 
 import experts.envs
 from experts.policies import SB3Policy
 from experts.seeding import Stream
 from experts.training import AgentSettings, EarlyStop, load_model, save_model, train
 from features import get_feature_map
-from irl.errors import UserError
 
 TINY = dict(
     timesteps=150,

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from irl.artifacts import read_json, write_json
-from irl.errors import UserError
-from irl.loop import Iteration
+from common.errors import UserError
+from common.files import read_json, write_json
+from irl.maths.loop import Iteration
 
 ITERATION_DIR = re.compile(r"iter_(\d{3})")
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from irl._checks import check_mus
+from irl.maths.checks import check_mus
 
 
 def projected_mu_bar(mu_expert: np.ndarray, mus: np.ndarray) -> np.ndarray:

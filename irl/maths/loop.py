@@ -10,12 +10,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from irl.errors import NumericalError
-from irl.max_margin import max_margin_weights
-from irl.projection import projection_weights
-
-Method = Literal["max-margin", "projection"]
-METHODS: tuple[Method, ...] = ("max-margin", "projection")
+from common.errors import NumericalError
+from irl.maths.max_margin import max_margin_weights
+from irl.maths.methods import METHODS, Method
+from irl.maths.projection import projection_weights
 
 WEIGHT_RULES: dict[str, Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, float]]] = {
     "max-margin": max_margin_weights,

@@ -2,7 +2,7 @@
 
 import cvxpy as cp
 
-from irl.errors import SolverError
+from common.errors import SolverError
 
 SOLVER = cp.CLARABEL
 

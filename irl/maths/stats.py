@@ -1,6 +1,7 @@
-"""Confidence intervals for evaluation summaries."""
+"""Confidence intervals and the true-task summary of a policy's rollouts."""
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -30,3 +31,21 @@ def normalised(score: float, random: float, expert: float) -> float | None:
     """Expert-normalised score (score - random) / (expert - random); None when expert equals random."""
     gap = expert - random
     return None if abs(gap) < 1e-12 else (score - random) / gap
+
+
+def summarise_true_task(final_success: np.ndarray, returns: np.ndarray) -> dict[str, Any]:
+    """Success rate with its Wilson 95% interval and mean true return with its 95% interval.
+
+    Args:
+        final_success: (E,) whether the arm was within the threshold at the end of each episode.
+        returns: (E,) undiscounted true return of each episode.
+    """
+    successes, episodes = int(np.sum(final_success)), int(final_success.size)
+    mean, low, high = mean_interval(returns)
+    return {
+        "success_rate": successes / episodes,
+        "success_ci95": list(wilson_interval(successes, episodes)),
+        "mean_return": mean,
+        "return_ci95": [low, high],
+        "episodes": episodes,
+    }

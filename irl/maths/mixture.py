@@ -3,8 +3,8 @@
 import cvxpy as cp
 import numpy as np
 
-from irl._checks import check_mus
-from irl.solver import solve
+from irl.maths.checks import check_mus
+from irl.maths.solver import solve
 
 
 def mixture_weights(mu_expert: np.ndarray, mus: np.ndarray) -> np.ndarray:

@@ -3,9 +3,9 @@
 from dataclasses import dataclass
 from pathlib import Path
 
-from irl.artifacts import write_if_changed
+from common.errors import UserError
+from common.files import write_if_changed
 from irl.config import Config, load_config, section_toml
-from irl.errors import UserError
 
 #: config sections each stage reads; a change in one of them makes the stage (and what follows) stale.
 STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
@@ -28,6 +28,10 @@ class RunPaths:
 
     def params(self, stage: str) -> Path:
         return self.root / "params" / f"{stage}.toml"
+
+    def stamp(self, stage: str) -> Path:
+        """Content digests of what ``stage`` last ran from and wrote (see :mod:`irl.pipeline.freshness`)."""
+        return self.root / "stamps" / f"{stage.replace(' ', '-')}.json"
 
     @property
     def expert_model(self) -> Path:
@@ -53,6 +57,10 @@ class RunPaths:
 
     def iteration_dir(self, method: str, index: int) -> Path:
         return self.method_dir(method) / f"iter_{index:03d}"
+
+    def method_inputs(self, method: str) -> Path:
+        """Digests of the inputs the finished iterations of ``method`` were computed from."""
+        return self.method_dir(method) / "inputs.json"
 
     @property
     def irl_summary(self) -> Path:

@@ -1,18 +1,19 @@
-"""Atomic artifact writes and the freshness rule that lets finished stages be skipped."""
+"""Atomic artifact writes, checked reads and content digests of files."""
 
 import errno
+import hashlib
 import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from irl.errors import UserError
+from common.errors import UserError
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -55,8 +56,13 @@ def write_text(path: Path, text: str) -> None:
         raise _write_error(path, exc) from exc
 
 
+def to_json(data: Any) -> str:
+    """The JSON text artifacts are stored as (numpy arrays and scalars allowed)."""
+    return json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n"
+
+
 def write_json(path: Path, data: Any) -> None:
-    write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n")
+    write_text(path, to_json(data))
 
 
 def write_if_changed(path: Path, text: str) -> bool:
@@ -101,13 +107,15 @@ def remove_leftovers(directory: Path) -> None:
             leftover.unlink(missing_ok=True)
 
 
-def is_up_to_date(outputs: Iterable[Path], inputs: Iterable[Path]) -> bool:
-    """True when every output exists and none is older than any input."""
-    outputs, inputs = list(outputs), list(inputs)
-    if not all(p.exists() for p in outputs):
-        return False
-    oldest_output = min(p.stat().st_mtime_ns for p in outputs)
-    return all(p.exists() and p.stat().st_mtime_ns <= oldest_output for p in inputs)
+def file_digest(path: Path) -> str | None:
+    """SHA-256 of a file's content, or None when it does not exist: freshness that no mtime can fake."""
+    if not path.is_file():
+        return None
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _jsonable(value: Any) -> Any:

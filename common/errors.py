@@ -1,4 +1,4 @@
-"""The one exception type the CLI turns into a one-line message and exit code 2."""
+"""The exception types the CLI turns into a one-line message and exit code 2."""
 
 
 class UserError(Exception):

@@ -1,0 +1,147 @@
+"""The evaluate stage: every policy of the run scored on the true task, on seeds no stage trained on."""
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from common.errors import UserError
+from common.files import read_json, write_json, write_npz
+from experts.policies import PolicySpec, Random, Saved
+from experts.rollouts import Episodes, RolloutRunner
+from experts.seeding import Stream, episode_seeds, stream_rng
+from features import FeatureMap, estimate_feature_expectations, get_feature_map
+from irl.config import Config
+from irl.maths.stats import normalised, summarise_true_task
+from irl.pipeline.freshness import Log, StageStamp
+from irl.pipeline.history import load_history
+from irl.pipeline.records import load_expert_features, require
+from irl.pipeline.rundir import RunPaths
+from irl.pipeline.wiring import expert_policy, features_of, rollout_runner
+
+
+def mixture_episodes(
+    runner: RolloutRunner, policies: Sequence[PolicySpec], lam: np.ndarray, seeds: np.ndarray, rng: Any
+) -> Episodes:
+    """Run a mixture: each episode is played by one component drawn with probability lam."""
+    choice = rng.choice(len(policies), size=len(seeds), p=lam)
+    parts, order = [], []
+    for j, policy in enumerate(policies):
+        mine = np.flatnonzero(choice == j)
+        if mine.size:
+            parts.append(runner.run(policy, seeds[mine]))
+            order.append(mine)
+    episodes = Episodes.concatenate(parts)
+    restore = np.argsort(np.concatenate(order))
+    return episodes.take(restore)
+
+
+class Scoreboard:
+    """True-task scores and end-effector paths of every policy evaluated, by name."""
+
+    def __init__(self, feature_map: FeatureMap, gamma: float, mu_expert: np.ndarray, log: Log) -> None:
+        self.feature_map, self.gamma, self.mu_expert, self.log = feature_map, gamma, mu_expert, log
+        self.scores: dict[str, dict[str, Any]] = {}
+        self.paths: dict[str, np.ndarray] = {}
+
+    def add(self, name: str, kind: str, episodes: Episodes, train_steps: int, **extra: Any) -> None:
+        estimate = estimate_feature_expectations(features_of(episodes, self.feature_map), self.gamma)
+        entry = {
+            "kind": kind,
+            **summarise_true_task(episodes.final_success, episodes.returns),
+            "mu": estimate.mu.tolist(),
+            "mu_distance": float(np.linalg.norm(estimate.mu - self.mu_expert)),
+            "train_env_steps": int(train_steps),
+            **extra,
+        }
+        self.scores[name] = entry
+        # Every episode's path is kept; the report chooses how many to draw ([report] path_episodes).
+        self.paths[f"{name}/achieved_goal"] = episodes.achieved_goal.astype(np.float32)
+        self.paths[f"{name}/desired_goal"] = episodes.desired_goal[:, 0].astype(np.float32)
+        self.log(f"evaluate: {name}: success {entry['success_rate']:.3f}, return {entry['mean_return']:.2f}")
+
+    def add_normalised_scores(self) -> None:
+        expert, random = self.scores["expert"], self.scores["random"]
+        for entry in self.scores.values():
+            for metric in ("success_rate", "mean_return"):
+                entry[f"normalised_{metric}"] = normalised(entry[metric], random[metric], expert[metric])
+
+
+def _score_method(
+    board: Scoreboard, runner: RolloutRunner, config: Config, paths: RunPaths, method: str, seeds: np.ndarray
+) -> None:
+    """Every apprentice of ``method`` and its mixture."""
+    history = load_history(paths.history(method), method)
+    policies: dict[int, PolicySpec] = {}
+    steps: dict[int, int] = {}
+    lineage_steps: dict[int, int] = {}
+    for it in history["iterations"][1:]:
+        index = it["index"]
+        policies[index] = Saved(paths.iteration_dir(method, index) / "apprentice.zip")
+        steps[index] = it["metrics"].get("timesteps", 0)
+        # A warm-started apprentice also embodies the training of the one it started from.
+        lineage_steps[index] = steps[index] + lineage_steps.get(it["metrics"].get("warm_start_from"), 0)
+        board.add(
+            f"{method}/apprentice_{index}",
+            "apprentice",
+            runner.run(policies[index], seeds),
+            lineage_steps[index],
+            method=method,
+            iteration=index,
+            t=it["t"],
+        )
+    mixture = history["mixture"]
+    if not all(i in policies for i in mixture["indices"]):
+        raise UserError(f"{paths.history(method)}: its mixture names policies without a model; rerun learn")
+    lam = np.asarray(mixture["lambda"])
+    methods = list(config.irl.methods)
+    rng = stream_rng(Stream.EVALUATION, config.run.seed, salt=1 + methods.index(method))
+    episodes = mixture_episodes(runner, [policies[i] for i in mixture["indices"]], lam, seeds, rng)
+    board.add(
+        f"{method}/mixture",
+        "mixture",
+        episodes,
+        sum(steps.values()),
+        method=method,
+        lam=lam.tolist(),
+        indices=mixture["indices"],
+    )
+
+
+def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+    """Score expert, random, every apprentice and each mixture into ``evaluation.json``."""
+    methods = list(config.irl.methods)
+    for method in methods:
+        require(paths.history(method), f"learn --method {method}")
+    stamp = StageStamp("evaluate", config, paths)
+    if stamp.skip(force, log):
+        return
+    start = time.perf_counter()
+    run = config.run
+    mu_expert = np.asarray(load_expert_features(config, paths)["mu"])
+    feature_map = get_feature_map(config.features.map)
+    expert_metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
+    seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
+    board = Scoreboard(feature_map, config.features.gamma, mu_expert, log)
+    with rollout_runner(config) as runner:
+        expert_episodes = runner.run(expert_policy(config, paths), seeds)
+        board.add("expert", "expert", expert_episodes, expert_metrics.get("timesteps", 0))
+        board.add("random", "random", runner.run(Random((run.seed, Stream.EVALUATION)), seeds), 0)
+        for method in methods:
+            _score_method(board, runner, config, paths, method, seeds)
+    board.add_normalised_scores()
+    write_npz(paths.evaluation_paths, board.paths)
+    write_json(
+        paths.evaluation,
+        {
+            "episodes": config.evaluate.episodes,
+            "seed": run.seed,
+            "mu_expert_demos": mu_expert.tolist(),
+            "components": list(feature_map.component_names),
+            "policies": board.scores,
+            "wall_s": round(time.perf_counter() - start, 3),
+        },
+    )
+    stamp.record()
+    log(f"evaluate: {len(board.scores)} policies -> {paths.evaluation}")

@@ -1,0 +1,97 @@
+"""When a finished stage may be skipped: by the content of what it was computed from, never by mtimes.
+
+After a stage succeeds it writes a stamp, ``stamps/<stage>.json``: the SHA-256 of every input it read
+(its parameter file and the upstream artifacts) and of every output it wrote. It is up to date while
+its outputs exist and both sets of digests still match. A timestamp can lie (a copied run folder, a
+file restored from a backup, a stage rerun that wrote the same bytes); a digest cannot.
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from common.errors import UserError
+from common.files import file_digest, read_json, write_json
+from irl.config import Config
+from irl.pipeline.rundir import RunPaths
+
+Log = Callable[[str], None]
+Digests = dict[str, str | None]
+
+
+@dataclass(frozen=True)
+class StageFiles:
+    """What a stage reads and writes."""
+
+    inputs: tuple[Path, ...]
+    outputs: tuple[Path, ...]
+
+
+def stage_files(config: Config, paths: RunPaths) -> dict[str, StageFiles]:
+    """The inputs and outputs of every stage of ``config``, in pipeline order."""
+    histories = tuple(paths.history(m) for m in config.irl.methods)
+    expert = (paths.expert_metrics,) + (() if config.expert.algo == "scripted" else (paths.expert_model,))
+    return {
+        "expert": StageFiles((paths.params("expert"),), expert),
+        "demos": StageFiles((paths.params("demos"), *expert), (paths.demos,)),
+        "features": StageFiles((paths.params("features"), paths.demos), (paths.expert_features,)),
+        **{
+            f"learn {m}": StageFiles((paths.params("learn"), paths.expert_features), (paths.history(m),))
+            for m in config.irl.methods
+        },
+        "evaluate": StageFiles(
+            (paths.params("evaluate"), *expert, paths.expert_features, *histories),
+            (paths.evaluation, paths.evaluation_paths),
+        ),
+        "report": StageFiles(
+            (paths.params("report"), paths.config, paths.evaluation, paths.evaluation_paths, *histories),
+            (paths.report_dir / "index.html", paths.report_dir / "report.md"),
+        ),
+    }
+
+
+def digests(files: tuple[Path, ...], root: Path) -> Digests:
+    """SHA-256 of each file (None where missing), keyed by its path inside the run folder."""
+    return {str(p.relative_to(root)): file_digest(p) for p in files}
+
+
+class StageStamp:
+    """The freshness record of one stage: check it before running, record it after success.
+
+    Input digests are taken when the stamp is made, before the stage reads its inputs, so an input that
+    changes while the stage runs leaves the stage stale rather than wrongly fresh.
+    """
+
+    def __init__(self, stage: str, config: Config, paths: RunPaths) -> None:
+        self.stage, self.paths = stage, paths
+        self.files = stage_files(config, paths)[stage]
+        self.inputs = digests(self.files.inputs, paths.root)
+
+    def state(self) -> str:
+        """ "missing", "up to date" or "stale (inputs changed)"."""
+        if not all(p.exists() for p in self.files.outputs):
+            return "missing"
+        stamp = self.paths.stamp(self.stage)
+        try:
+            recorded = read_json(stamp, "stamp", self.stage) if stamp.is_file() else None
+        except UserError:
+            recorded = None  # a damaged stamp only means the stage reruns
+        current = {"inputs": self.inputs, "outputs": digests(self.files.outputs, self.paths.root)}
+        return "up to date" if recorded == current else "stale (inputs changed)"
+
+    def skip(self, force: bool, log: Log) -> bool:
+        """True (after saying so) when the stage need not run."""
+        if force or self.state() != "up to date":
+            return False
+        log(f"{self.stage}: up to date ({self.files.outputs[0]}); use --force to rerun")
+        return True
+
+    def record(self) -> None:
+        """Mark the stage finished from the inputs seen at the start and the outputs now on disk."""
+        outputs = digests(self.files.outputs, self.paths.root)
+        write_json(self.paths.stamp(self.stage), {"inputs": self.inputs, "outputs": outputs})
+
+
+def stage_status(config: Config, paths: RunPaths) -> dict[str, str]:
+    """Each stage's state under the same rule the stages use to skip."""
+    return {stage: StageStamp(stage, config, paths).state() for stage in stage_files(config, paths)}

@@ -1,0 +1,315 @@
+"""The learn stage: one method's IRL loop on the Panda arm, resumable iteration by iteration.
+
+:func:`irl.maths.run_irl` owns the loop; :class:`MethodRun` gives it the two steps it calls (train an
+apprentice on w, estimate a policy's mu) and persists each finished iteration. Iteration ``i`` is built
+in a private staging folder (its apprentice model, then its JSON files) and renamed onto ``iter_NNN``
+in one step, so a folder that exists is complete.
+"""
+
+import dataclasses
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+
+from common.errors import UserError
+from common.files import (
+    make_staging_dir,
+    read_json,
+    remove_leftovers,
+    to_json,
+    write_if_changed,
+    write_json,
+    write_npz,
+)
+from experts.policies import PolicySpec, Random, Saved
+from experts.rollouts import Episodes, load_episodes
+from experts.seeding import Stream, episode_seeds
+from experts.training import EarlyStop, save_model, train
+from features import LinearReward, estimate_feature_expectations, get_feature_map
+from irl.config import Config
+from irl.maths.loop import Iteration, LoopResult, Method, run_irl
+from irl.maths.mixture import mixture_weights
+from irl.pipeline.freshness import Log, StageStamp, digests
+from irl.pipeline.history import commit_iteration, load_history, load_iterations
+from irl.pipeline.records import load_expert_features, require
+from irl.pipeline.rundir import RunPaths
+from irl.pipeline.wiring import agent_settings, apprentice_seed, features_of, rollout_runner
+
+#: The first iteration-0 random rollouts, kept to seed the replay buffer of apprentices trained from scratch.
+RANDOM_EPISODES = "random_episodes.npz"
+APPRENTICE = "apprentice.zip"
+
+
+@dataclass
+class _Pending:
+    """An iteration in progress: its staging folder and what the steps produced for :meth:`commit`."""
+
+    folder: Path  # renamed onto iter_NNN when the iteration is committed
+    mu_wall_s: float | None = None
+    random_episodes: Episodes | None = None
+
+
+class MethodRun:
+    """One method's loop: resume what is still valid, train, estimate, commit, and write the history."""
+
+    def __init__(self, config: Config, paths: RunPaths, method: str, log: Log) -> None:
+        self.config, self.paths, self.log = config, paths, log
+        self.method = cast(Method, method)  # a name [irl] methods was checked against
+        self.expert = load_expert_features(config, paths)
+        self.mu_expert = np.asarray(self.expert["mu"], dtype=np.float64)
+        self.feature_map = get_feature_map(config.features.map)
+        self.reuse = min(config.apprentice.reuse_episodes, config.irl.mu_episodes)
+        if self.reuse * config.run.horizon > config.apprentice.buffer_size:
+            raise UserError(
+                f"apprentice.reuse_episodes = {self.reuse} episodes of {config.run.horizon} steps do not "
+                f"fit apprentice.buffer_size = {config.apprentice.buffer_size}; lower one or raise the other"
+            )
+        self.scratch = agent_settings(config.apprentice, config.features.gamma)
+        self.warm = dataclasses.replace(self.scratch, timesteps=config.apprentice.warm_start_timesteps)
+        self.runner = rollout_runner(config)
+        self.pending: dict[int, _Pending] = {}
+        self.apprentice_mus: dict[int, np.ndarray] = {}
+
+    # -- resuming --------------------------------------------------------------------------------
+
+    def resume(self, force: bool) -> list[Iteration]:
+        """The finished iterations that may be reused: only those computed from identical inputs.
+
+        An iteration depends on the learn parameters and on mu_E as much as on its predecessors, so the
+        method folder records the digests of ``params/learn.toml`` and ``expert_features.json``; any
+        difference (or ``--force``) starts the method afresh.
+        """
+        method_dir, record = self.paths.method_dir(self.method), self.paths.method_inputs(self.method)
+        inputs = digests((self.paths.params("learn"), self.paths.expert_features), self.paths.root)
+        if method_dir.exists() and (force or not record.is_file() or _recorded(record) != inputs):
+            shutil.rmtree(method_dir)
+        method_dir.mkdir(parents=True, exist_ok=True)
+        write_json(record, inputs)
+        self.paths.history(self.method).unlink(missing_ok=True)  # stale until this run finishes
+        remove_leftovers(method_dir)
+        done = load_iterations(method_dir, self.feature_map.dim)
+        self.apprentice_mus = {it.index: it.mu for it in done if it.index >= 1}
+        if done:
+            self.log(f"learn {self.method}: resuming after {len(done)} finished iteration(s)")
+        return done
+
+    # -- the loop's two steps --------------------------------------------------------------------
+
+    def train_apprentice(self, index: int, w: np.ndarray) -> dict[str, Any]:
+        """Train apprentice ``index`` on r = w.phi; its model waits in the iteration's staging folder."""
+        reward = LinearReward.for_apprentice(self.feature_map, w)
+        parent = self.warm_start_parent(w)
+        origin = "from scratch" if parent is None else f"warm from apprentice {parent}"
+        w_shown = np.round(reward.w, 3).tolist()
+        self.log(f"learn {self.method}: iteration {index}: training {origin} on w = {w_shown}")
+        seed = apprentice_seed(self.config.run.seed, index)
+        model, metrics = train(
+            self.scratch if parent is None else self.warm,
+            self.config.run.env_id,
+            self.config.run.horizon,
+            seed,
+            Stream.APPRENTICE_TRAIN,
+            reward_fn=reward,
+            init_from=None if parent is None else self.paths.iteration_dir(self.method, parent) / APPRENTICE,
+            early_stop=self.early_stop(reward),
+            replay=self.replayed_episodes() if parent is None else None,
+        )
+        if metrics["stopped_early"]:
+            self.log(
+                f"learn {self.method}: iteration {index}: matched the expert under w after "
+                f"{metrics['timesteps']} env steps"
+            )
+        save_model(model, self.staging(index).folder / APPRENTICE)
+        return {
+            **metrics,
+            "seed": seed,
+            "reward_w": reward.w.tolist(),
+            "reward_offset": reward.offset,
+            "warm_start_from": parent,
+        }
+
+    def estimate_mu(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """mu and its standard error of policy ``index`` (0: uniform random) from fresh rollouts."""
+        run = self.config.run
+        policy: PolicySpec = (
+            Random((run.seed, Stream.MU_ROLLOUTS))
+            if index == 0
+            else Saved(self.staging(index).folder / APPRENTICE)
+        )
+        seeds = episode_seeds(Stream.MU_ROLLOUTS, run.seed, self.config.irl.mu_episodes, salt=index)
+        started = time.perf_counter()
+        episodes = self.runner.run(policy, seeds)
+        estimate = estimate_feature_expectations(
+            features_of(episodes, self.feature_map), self.config.features.gamma
+        )
+        pending = self.staging(index)
+        pending.mu_wall_s = round(time.perf_counter() - started, 3)
+        if index == 0 and self.reuse > 0:
+            pending.random_episodes = episodes.take(slice(self.reuse))
+        return estimate.mu, estimate.stderr
+
+    def commit(self, iteration: Iteration) -> None:
+        """Write iteration ``i``'s files into its staging folder and rename it onto ``iter_NNN``."""
+        pending = self.staging(iteration.index)
+        iteration.metrics["mu_wall_s"] = pending.mu_wall_s
+        if pending.random_episodes is not None:
+            write_npz(pending.folder / RANDOM_EPISODES, pending.random_episodes.arrays())
+        commit_iteration(pending.folder, self.paths.iteration_dir(self.method, iteration.index), iteration)
+        del self.pending[iteration.index]
+        if iteration.index >= 1:
+            self.apprentice_mus[iteration.index] = iteration.mu
+        distance = np.linalg.norm(self.mu_expert - iteration.mu)
+        self.log(f"learn {self.method}: iteration {iteration.index} done, ||mu_E - mu|| = {distance:.4f}")
+
+    # -- what the steps are built from -----------------------------------------------------------
+
+    def staging(self, index: int) -> _Pending:
+        if index not in self.pending:
+            self.pending[index] = _Pending(make_staging_dir(self.paths.iteration_dir(self.method, index)))
+        return self.pending[index]
+
+    def warm_start_parent(self, w: np.ndarray) -> int | None:
+        """The earlier apprentice whose mu scores best under the new w (w . mu_j), if warm starts are on."""
+        if not self.config.apprentice.warm_start or not self.apprentice_mus:
+            return None
+        return max(self.apprentice_mus, key=lambda j: float(w @ self.apprentice_mus[j]))
+
+    def early_stop(self, reward: LinearReward) -> EarlyStop | None:
+        """Stop once the apprentice's recent episodes are within ``stop_gap`` of the expert under w."""
+        gap, gamma = self.config.apprentice.stop_gap, self.config.features.gamma
+        if gap <= 0:
+            return None
+        return EarlyStop(
+            self.config.apprentice.stop_episodes,
+            lambda achieved, desired: reward.gap_to(self.mu_expert, achieved, desired, gamma) <= gap,
+        )
+
+    def replayed_episodes(self) -> Episodes | None:
+        """Iteration 0's random episodes, which start the buffer of an apprentice trained from scratch."""
+        if self.reuse == 0:
+            return None
+        path = self.paths.iteration_dir(self.method, 0) / RANDOM_EPISODES
+        return load_episodes(path, "rerun with `irl learn --force`")
+
+    # -- the whole stage -------------------------------------------------------------------------
+
+    def run(self, force: bool) -> None:
+        done = self.resume(force)
+        start = time.perf_counter()
+        with self.runner:
+            result = run_irl(
+                method=self.method,
+                mu_expert=self.mu_expert,
+                train_apprentice=self.train_apprentice,
+                estimate_mu=self.estimate_mu,
+                epsilon=self.config.irl.epsilon,
+                max_iterations=self.config.irl.max_iterations,
+                done=done,
+                on_iteration=self.commit,
+            )
+        history_path = self.paths.history(self.method)
+        wall = time.perf_counter() - start
+        write_json(history_path, history_record(self.method, self.config, self.expert, result, wall))
+        noise_floor = float(self.expert["noise_floor"])
+        caveat = (
+            f" (below the noise floor {noise_floor:.4f} of mu_E)" if result.final_t <= noise_floor else ""
+        )
+        outcome = f"{result.stop_reason} with t = {result.final_t:.4f}{caveat}"
+        self.log(f"learn {self.method}: {outcome} -> {history_path}")
+
+
+def _recorded(path: Path) -> Any:
+    try:
+        return read_json(path, "method inputs", "learn")
+    except UserError:
+        return None  # a damaged record only means the method starts afresh
+
+
+def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Log) -> None:
+    """The IRL loop of ``method``, skipped when its history is up to date, resumed where it can be."""
+    require(paths.expert_features, "features")
+    stamp = StageStamp(f"learn {method}", config, paths)
+    if stamp.skip(force, log):
+        return
+    MethodRun(config, paths, method, log).run(force)
+    stamp.record()
+
+
+def history_record(
+    method: str, config: Config, expert: dict[str, Any], result: LoopResult, wall: float
+) -> dict:
+    """``history.json``: every iteration, the final margin, and the mixture of the apprentices.
+
+    The margin t is measured against all policies found, the random pi^(0) included (max-margin: the
+    distance from mu_E to the convex hull of mu^(0..n); projection: to mu_bar, a point of that hull).
+    The mixture is fitted over the apprentices pi^(1..n) only, since nobody wants to run the random
+    policy, so its distance to mu_E can exceed the final t.
+    """
+    mu_expert = np.asarray(expert["mu"])
+    apprentices = [it for it in result.iterations if it.index >= 1]
+    candidates = apprentices or list(result.iterations)
+    lam = mixture_weights(mu_expert, np.stack([it.mu for it in candidates]))
+    mu_mix = lam @ np.stack([it.mu for it in candidates])
+    noise_floor = float(expert["noise_floor"])
+    return {
+        "method": method,
+        "feature_map": expert["feature_map"],
+        "components": expert["components"],
+        "gamma": config.features.gamma,
+        "horizon": config.run.horizon,
+        "epsilon": config.irl.epsilon,
+        "mu_expert": expert["mu"],
+        "mu_expert_stderr": expert["stderr"],
+        "noise_floor": noise_floor,
+        "iterations": [
+            {
+                "index": it.index,
+                "w": None if it.w is None else it.w.tolist(),
+                "t": it.t,
+                "mu": it.mu.tolist(),
+                "mu_stderr": it.mu_stderr.tolist(),
+                "distance_to_expert": float(np.linalg.norm(mu_expert - it.mu)),
+                "metrics": it.metrics,
+            }
+            for it in result.iterations
+        ],
+        "final_t": result.final_t,
+        "final_t_over": "pi^(0..n): the random policy and every apprentice",
+        "final_w": result.final_w.tolist(),
+        "stop_reason": result.stop_reason,
+        "final_t_below_noise_floor": bool(result.final_t <= noise_floor),
+        "mixture": {
+            "over": "pi^(1..n): the apprentices only",
+            "indices": [it.index for it in candidates],
+            "lambda": lam.tolist(),
+            "mu": mu_mix.tolist(),
+            "distance_to_expert": float(np.linalg.norm(mu_expert - mu_mix)),
+            "relative_distance": float(np.linalg.norm(mu_expert - mu_mix) / np.linalg.norm(mu_expert)),
+        },
+        "apprentice_env_steps": int(sum(it.metrics.get("timesteps", 0) for it in apprentices)),
+        "wall_s": round(wall, 3),
+    }
+
+
+def write_irl_summary(config: Config, paths: RunPaths) -> None:
+    """``irl/summary.json``: one line per configured method, once all of them are learned."""
+    methods = list(config.irl.methods)
+    if not all(paths.history(m).exists() for m in methods):
+        return
+    summary = {}
+    for method in methods:
+        h = load_history(paths.history(method), method)
+        summary[method] = {
+            "apprentices": len(h["iterations"]) - 1,
+            "final_t": h["final_t"],
+            "stop_reason": h["stop_reason"],
+            "mixture_lambda": h["mixture"]["lambda"],
+            "mixture_relative_distance": h["mixture"]["relative_distance"],
+            "apprentice_env_steps": h["apprentice_env_steps"],
+            "wall_s": h["wall_s"],
+        }
+    write_if_changed(paths.irl_summary, to_json(summary))

@@ -1,0 +1,125 @@
+"""The report's figures, drawn with matplotlib's object API (no GUI backend, no global state)."""
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+from matplotlib.ticker import MaxNLocator
+
+from common.files import atomic_path
+
+
+def _subplots(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (6, 4), **kwargs: Any) -> Any:
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
+
+
+def _save(fig: Any, path: Path) -> None:
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        fig.savefig(handle, format="png", dpi=110, bbox_inches="tight")
+
+
+def plot_margins(histories: dict[str, dict], path: Path) -> None:
+    fig, ax = _subplots(figsize=(6, 4))
+    for method, h in histories.items():
+        its = [it for it in h["iterations"] if it["t"] is not None]
+        xs = [it["index"] for it in its] + [len(h["iterations"])]
+        ax.plot(xs, [it["t"] for it in its] + [h["final_t"]], marker="o", label=method)
+    any_h = next(iter(histories.values()))
+    ax.axhline(any_h["noise_floor"], color="grey", ls="--", label="noise floor of mu_E (||stderr||)")
+    ax.axhline(any_h["epsilon"], color="black", ls=":", label="epsilon")
+    ax.set(xlabel="iteration i", ylabel="margin t^(i)", title="Margin t per iteration", yscale="log")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.legend()
+    _save(fig, path)
+
+
+def plot_distance_and_success(histories: dict[str, dict], evaluation: dict, path: Path) -> None:
+    fig, (left, right) = _subplots(1, 2, figsize=(11, 4))
+    for method, h in histories.items():
+        its = h["iterations"]
+        left.plot(
+            [it["index"] for it in its], [it["distance_to_expert"] for it in its], marker="o", label=method
+        )
+        apprentices = [it["index"] for it in its[1:]]
+        success = [evaluation["policies"][f"{method}/apprentice_{i}"]["success_rate"] for i in apprentices]
+        right.plot(apprentices, success, marker="o", label=method)
+    right.axhline(evaluation["policies"]["expert"]["success_rate"], color="green", ls="--", label="expert")
+    left.set(
+        xlabel="iteration i (0 = random)",
+        ylabel="||mu^(i) - mu_E||_2",
+        title="Feature-expectation distance per iteration",
+    )
+    right.set(
+        xlabel="iteration i",
+        ylabel="true success rate",
+        ylim=(-0.05, 1.05),
+        title="True success of each apprentice",
+    )
+    for ax in (left, right):
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.legend()
+    _save(fig, path)
+
+
+def plot_weights(histories: dict[str, dict], path: Path) -> None:
+    fig, axes = _subplots(1, len(histories), figsize=(6 * len(histories), 4), squeeze=False)
+    for ax, (method, h) in zip(axes[0], histories.items(), strict=True):
+        its = [it for it in h["iterations"] if it["w"] is not None]
+        names, width = h["components"], 0.8 / max(1, len(its))
+        for j, it in enumerate(its):
+            w = np.asarray(it["w"]) / np.linalg.norm(it["w"])
+            ax.bar(np.arange(len(names)) + j * width, w, width, label=f"w^({it['index']})")
+        ax.set_xticks(np.arange(len(names)) + width * (len(its) - 1) / 2, names)
+        ax.axhline(0, color="black", lw=0.5)
+        ax.set(title=f"{method}: learned w per iteration (unit norm)", ylabel="weight")
+        ax.legend(fontsize="small")
+    _save(fig, path)
+
+
+def plot_mu_components(histories: dict[str, dict], evaluation: dict, path: Path) -> None:
+    names = next(iter(histories.values()))["components"]
+    bars = {"mu_E (demonstrations)": evaluation["mu_expert_demos"]}
+    for method in histories:
+        bars[f"{method} mixture (evaluated)"] = evaluation["policies"][f"{method}/mixture"]["mu"]
+    fig, ax = _subplots(figsize=(7, 4))
+    width = 0.8 / len(bars)
+    for j, (label, mu) in enumerate(bars.items()):
+        ax.bar(np.arange(len(names)) + j * width, mu, width, label=label)
+    ax.set_xticks(np.arange(len(names)) + width * (len(bars) - 1) / 2, names)
+    ax.set(ylabel="discounted feature expectation", title="mu_E against each method's mixture", ylim=(0, 1))
+    ax.legend(fontsize="small")
+    _save(fig, path)
+
+
+def chosen_policies(histories: dict[str, dict]) -> list[str]:
+    """The expert and, per method, the apprentice with the largest mixture weight."""
+    names = ["expert"]
+    for method, h in histories.items():
+        mix = h["mixture"]
+        names.append(f"{method}/apprentice_{mix['indices'][int(np.argmax(mix['lambda']))]}")
+    return names
+
+
+def plot_paths(paths_file: Path, names: list[str], episodes: int, threshold: float, path: Path) -> None:
+    """The first ``episodes`` evaluation paths of each policy in ``names``: top and side views."""
+    with np.load(paths_file) as data:
+        arrays = {k: data[k][:episodes] for k in data.files}
+    fig, axes = _subplots(2, len(names), figsize=(4 * len(names), 8.5), squeeze=False)
+    for col, name in enumerate(names):
+        achieved, goals = arrays[f"{name}/achieved_goal"], arrays[f"{name}/desired_goal"]
+        for row, (a, b, label) in enumerate(((0, 1, "top view (x, y)"), (0, 2, "side view (x, z)"))):
+            ax = axes[row][col]
+            for e in range(achieved.shape[0]):
+                line = ax.plot(achieved[e, :, a], achieved[e, :, b], marker=".", ms=3, lw=1)[0]
+                ax.plot(*achieved[e, 0, [a, b]], "o", color=line.get_color(), mfc="none")
+                ax.plot(*goals[e, [a, b]], "*", color=line.get_color(), ms=14, mec="black")
+                ax.add_patch(Circle(goals[e, [a, b]], threshold, color=line.get_color(), alpha=0.15))
+            ax.set(
+                title=f"{name}\n{label}", xlabel="xyz"[a] + " (m)", ylabel="xyz"[b] + " (m)", aspect="equal"
+            )
+    fig.suptitle("End-effector paths (o start, * goal, disc = 5 cm success radius)")
+    fig.tight_layout()
+    _save(fig, path)

@@ -1,0 +1,63 @@
+"""The report stage: tables and figures built only from the run's files, never by retraining."""
+
+from common.files import write_text
+from features.maps import REACH_THRESHOLD
+from irl.config import Config
+from irl.pipeline.freshness import Log, StageStamp
+from irl.pipeline.history import load_history
+from irl.pipeline.records import load_evaluation, require
+from irl.pipeline.rundir import RunPaths
+from irl.report.document import html_document, markdown_document, summary_lines, table_rows, versions
+from irl.report.figures import (
+    chosen_policies,
+    plot_distance_and_success,
+    plot_margins,
+    plot_mu_components,
+    plot_paths,
+    plot_weights,
+)
+
+
+def run_report(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+    """Write ``report/index.html``, ``report/report.md`` and the PNG figures from the run's files."""
+    methods = list(config.irl.methods)
+    earlier = [(paths.expert_metrics, "expert"), (paths.demos, "demos"), (paths.expert_features, "features")]
+    earlier += [(paths.history(m), f"learn --method {m}") for m in methods] + [(paths.evaluation, "evaluate")]
+    for path, stage in earlier:  # the first missing artifact names the stage to run
+        require(path, stage)
+    out = paths.report_dir
+    stamp = StageStamp("report", config, paths)
+    if stamp.skip(force, log):
+        return
+    evaluation = load_evaluation(paths.evaluation)
+    histories = {m: load_history(paths.history(m), m) for m in methods}
+    figures = {
+        "margins.png": "Margin t per iteration, both methods, with the Monte-Carlo noise floor of mu_E",
+        "distance_success.png": "||mu_i - mu_E|| and true success per iteration",
+        "weights.png": "Learned reward weights w per iteration, by feature component",
+        "mu_components.png": "mu_E against each method's mixture, per feature component",
+        "paths.png": "End-effector paths of the expert and the chosen apprentices",
+    }
+    plot_margins(histories, out / "margins.png")
+    plot_distance_and_success(histories, evaluation, out / "distance_success.png")
+    plot_weights(histories, out / "weights.png")
+    plot_mu_components(histories, evaluation, out / "mu_components.png")
+    plot_paths(
+        paths.evaluation_paths,
+        chosen_policies(histories),
+        config.report.path_episodes,
+        REACH_THRESHOLD,
+        out / "paths.png",
+    )
+    rows = table_rows(evaluation)
+    summary = summary_lines(histories)
+    config_text = paths.config.read_text(encoding="utf-8")
+    libraries = versions()
+    write_text(
+        out / "report.md", markdown_document(rows, summary, figures, config_text, libraries, evaluation)
+    )
+    write_text(
+        out / "index.html", html_document(rows, summary, figures, config_text, libraries, evaluation, out)
+    )
+    stamp.record()
+    log(f"report: {out / 'index.html'}")
