@@ -1,6 +1,7 @@
 # Apprenticeship-learning pipeline. Every stage is a real file target whose prerequisites are the
 # upstream artifact and the stage's own parameter file (runs/<name>/params/<stage>.toml), which
-# `irl configure` rewrites only when that stage's config sections change.
+# `irl configure` rewrites only when that stage's config sections change. Make decides by mtime when
+# to ask; the command itself decides by content (runs/<name>/stamps/) whether there is work to do.
 SHELL := bash
 .SHELLFLAGS := -eu -o pipefail -c
 .DELETE_ON_ERROR:
@@ -79,11 +80,11 @@ $(REPORT): $(P)/report.toml $(EVALUATION)
 status: | $(INSTALLED)
 	@$(IRL) status --run-dir $(RUN)
 
-## test     : the fast test suite (what CI runs)
+## test     : the fast suite: unit tests and one smoke pipeline (under 3 minutes on 2 cores)
 test: | $(INSTALLED)
 	$(VENV)/bin/python -m pytest
 
-## test-all : the fast suite plus slow end-to-end checks
+## test-all : every test, the slow end-to-end, fault and benchmark ones included (CI runs both)
 test-all: | $(INSTALLED)
 	$(VENV)/bin/python -m pytest -m ''
 

@@ -2,9 +2,12 @@
 
 import json
 
+import pytest
+
 from irl.cli import main
 
 
+@pytest.mark.slow
 def test_quick_bench_writes_every_section(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert main(["bench", "--quick", "--out", str(out)]) == 0

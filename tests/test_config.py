@@ -1,6 +1,6 @@
 import pytest
-from common.errors import UserError
 
+from common.errors import UserError
 from irl.config import Config, apply_override, load_config
 from tests.conftest import CONFIGS
 

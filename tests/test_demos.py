@@ -2,8 +2,8 @@ import zipfile
 
 import numpy as np
 import pytest
-from common.errors import UserError
 
+from common.errors import UserError
 from experts.demos import ARRAY_FIELDS, load_demos, save_demos
 from experts.policies import Scripted
 from experts.rollouts import RolloutRunner

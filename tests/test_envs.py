@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
-from common.errors import UserError
 
+from common.errors import UserError
 from experts.envs import TRUE_REWARD, make_env
 from experts.policies import Random, Saved, Scripted, ScriptedReacher
 from experts.rollouts import RolloutRunner

@@ -10,16 +10,15 @@ import subprocess
 import sys
 import time
 
-import irl.maths.solver
 import numpy as np
 import pytest
-from common.files import write_json, write_npz
-from common.errors import UserError
-from irl.pipeline.history import load_history
 
-from common.errors import NumericalError
-from irl.maths.loop import run_irl
+import irl.maths.solver
+from common.errors import NumericalError, UserError
+from common.files import write_json, write_npz
 from irl.cli import main
+from irl.maths.loop import run_irl
+from irl.pipeline.history import load_history
 from tests.conftest import CONFIGS, ROOT
 
 SMOKE = str(CONFIGS / "smoke.toml")

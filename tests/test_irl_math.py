@@ -1,13 +1,12 @@
 import cvxpy as cp
 import numpy as np
 import pytest
-from irl.maths.projection import projected_mu_bar
-from irl.maths.solver import solve
 
 from common.errors import SolverError
 from irl.maths.max_margin import max_margin_weights
 from irl.maths.mixture import mixture_weights
-from irl.maths.projection import projection_weights
+from irl.maths.projection import projected_mu_bar, projection_weights
+from irl.maths.solver import solve
 
 
 def test_max_margin_single_point_is_the_direction_to_the_expert():

@@ -104,3 +104,17 @@ def test_rerun_is_a_no_op_and_an_irl_edit_reruns_only_what_follows(smoke_run, ca
     }
     assert {"expert/metrics.json", "demos.npz", "expert_features.json"}.isdisjoint(changed)
     assert {"irl/max-margin/history.json", "evaluation.json", "report/index.html"} <= changed
+
+
+def test_a_report_edit_redraws_from_every_evaluated_path_without_reevaluating(smoke_run, capsys):
+    with np.load(smoke_run / "evaluation_paths.npz") as paths:
+        assert paths["expert/achieved_goal"].shape == (16, 51, 3)  # every evaluation episode is kept
+    evaluated = (smoke_run / "evaluation.json").stat().st_mtime_ns
+    capsys.readouterr()
+    assert main(["pipeline", "--run-dir", str(smoke_run), "--set", "report.path_episodes=3"]) == 0
+    err = capsys.readouterr().err
+    assert "evaluate: up to date" in err and "report: up to date" not in err
+    assert (smoke_run / "evaluation.json").stat().st_mtime_ns == evaluated
+    markdown = (smoke_run / "report/report.md").read_text()
+    assert "path_episodes = 3" in markdown
+    assert "random pi^(0) included" in markdown and "apprentices pi^(1..n) only" in markdown

@@ -2,9 +2,10 @@
 
 import numpy as np
 import pytest
-from common.errors import UserError
+import torch
 
 import experts.envs
+from common.errors import UserError
 from experts.policies import SB3Policy
 from experts.seeding import Stream
 from experts.training import AgentSettings, EarlyStop, load_model, save_model, train
@@ -160,3 +161,31 @@ def test_loading_a_bad_model_file_is_a_user_error(tmp_path):
         load_model(path)
     with pytest.raises(UserError, match="does not exist"):
         load_model(tmp_path / "missing.zip")
+
+
+def test_a_warm_start_takes_its_settings_from_the_config_and_acts_with_its_policy_at_once(tmp_path):
+    first, _ = _apprentice(AgentSettings(algo="td3", **TINY))
+    save_model(first, tmp_path / "first.zip")
+    # learning_starts > timesteps: no update happens, so the networks stay those it started from.
+    changed = {"timesteps": 50, "learning_starts": 100, "learning_rate": 5e-4, "batch_size": 16, "tau": 0.02}
+    settings = AgentSettings(algo="td3", **{**TINY, **changed, "noise": "none"})
+    warm, metrics = _apprentice(settings, seed=1, init_from=tmp_path / "first.zip")
+    assert (warm.learning_rate, warm.batch_size, warm.tau, warm.action_noise) == (5e-4, 16, 0.02, None)
+    assert warm.actor.optimizer.param_groups[0]["lr"] == pytest.approx(5e-4)
+    saved = first.policy.state_dict()
+    for name, tensor in warm.policy.state_dict().items():
+        assert torch.equal(tensor, saved[name]), name
+    # Before learning_starts it acted with the policy it started from, not uniformly at random.
+    buffer = warm.replay_buffer
+    obs = {k: buffer.observations[k][:50, 0] for k in ("observation", "achieved_goal", "desired_goal")}
+    np.testing.assert_allclose(buffer.actions[:50, 0], first.predict(obs, deterministic=True)[0], atol=1e-5)
+    assert metrics["timesteps"] == 50
+
+
+def test_a_from_scratch_learner_still_explores_uniformly_before_learning_starts():
+    settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 50, "learning_starts": 100, "noise": "none"})
+    model, _ = _apprentice(settings)
+    buffer = model.replay_buffer
+    obs = {k: buffer.observations[k][:50, 0] for k in ("observation", "achieved_goal", "desired_goal")}
+    policy_actions = model.predict(obs, deterministic=True)[0]
+    assert np.abs(buffer.actions[:50, 0] - policy_actions).max() > 0.5

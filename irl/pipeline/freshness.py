@@ -68,7 +68,7 @@ class StageStamp:
         self.inputs = digests(self.files.inputs, paths.root)
 
     def state(self) -> str:
-        """ "missing", "up to date" or "stale (inputs changed)"."""
+        """The stage's state: missing, up to date, or stale (inputs or outputs changed)."""
         if not all(p.exists() for p in self.files.outputs):
             return "missing"
         stamp = self.paths.stamp(self.stage)
@@ -77,7 +77,7 @@ class StageStamp:
         except UserError:
             recorded = None  # a damaged stamp only means the stage reruns
         current = {"inputs": self.inputs, "outputs": digests(self.files.outputs, self.paths.root)}
-        return "up to date" if recorded == current else "stale (inputs changed)"
+        return "up to date" if recorded == current else "stale (inputs or outputs changed)"
 
     def skip(self, force: bool, log: Log) -> bool:
         """True (after saying so) when the stage need not run."""

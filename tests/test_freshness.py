@@ -1,0 +1,94 @@
+"""Stages are skipped by the content of their inputs, and finished IRL iterations are reused only when
+mu_E and the learn parameters are what they were computed from."""
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from irl.cli import main
+from tests.conftest import CONFIGS
+
+SMOKE = str(CONFIGS / "smoke.toml")
+
+
+def _irl(capsys, *args):
+    code = main([str(a) for a in args])
+    assert code == 0
+    return capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def learned_once(tmp_path_factory):
+    """A smoke run through `learn --method projection`, as in the reproduction of the stale resume."""
+    run = tmp_path_factory.mktemp("freshness") / "run"
+    for stage in ("expert", "demos", "features"):
+        assert main([stage, "--config", SMOKE, "--run-dir", str(run)]) == 0
+    assert main(["learn", "--run-dir", str(run), "--method", "projection"]) == 0
+    return run
+
+
+@pytest.fixture
+def learned_run(learned_once, tmp_path):
+    return Path(shutil.copytree(learned_once, tmp_path / "run"))
+
+
+def _history(run):
+    return json.loads((run / "irl/projection/history.json").read_text())
+
+
+def test_new_demonstrations_retrain_every_iteration(learned_run, capsys):
+    old = _history(learned_run)
+    for stage in ("demos", "features"):
+        _irl(capsys, stage, "--run-dir", learned_run, "--set", "demos.episodes=12")
+    mu_expert = json.loads((learned_run / "expert_features.json").read_text())["mu"]
+    assert not np.allclose(mu_expert, old["mu_expert"])
+    err = _irl(capsys, "learn", "--run-dir", learned_run, "--method", "projection")
+    assert "resuming" not in err and "iteration 1: training" in err
+    new = _history(learned_run)
+    assert new["mu_expert"] == mu_expert
+    # Every w was chosen for the new mu_E: projection's first step is w^(1) = mu_E - mu^(0).
+    first = new["iterations"][1]
+    np.testing.assert_allclose(first["w"], np.subtract(mu_expert, new["iterations"][0]["mu"]), atol=1e-9)
+    assert not np.allclose(first["w"], old["iterations"][1]["w"])
+
+
+def test_a_touched_input_with_the_same_content_reruns_nothing(learned_run, capsys):
+    later = (learned_run / "irl/projection/history.json").stat().st_mtime_ns + 10**9
+    os.utime(learned_run / "expert_features.json", ns=(later, later))  # newer than the history
+    err = _irl(capsys, "learn", "--run-dir", learned_run, "--method", "projection")
+    assert "learn projection: up to date" in err
+
+
+def test_changed_content_with_an_older_timestamp_is_still_stale(learned_run, capsys):
+    features = learned_run / "expert_features.json"
+    data = json.loads(features.read_text())
+    data["mu"] = [m * 0.99 for m in data["mu"]]
+    before = features.stat().st_mtime_ns - 10**10
+    features.write_text(json.dumps(data))
+    os.utime(features, ns=(before, before))  # a timestamp that lies: older than the history
+    assert "learn projection: stale" in _irl(capsys, "status", "--run-dir", learned_run)
+    err = _irl(capsys, "learn", "--run-dir", learned_run, "--method", "projection")
+    assert "up to date" not in err and "resuming" not in err
+    assert _history(learned_run)["mu_expert"] == data["mu"]
+
+
+def _states(capsys, run):
+    return dict(line.split(": ", 1) for line in _irl(capsys, "status", "--run-dir", run).splitlines())
+
+
+def test_status_reports_each_stage_by_content(learned_run, capsys):
+    states = _states(capsys, learned_run)
+    assert states["expert"] == states["demos"] == states["features"] == "up to date"
+    assert states["learn projection"] == "up to date" and states["learn max-margin"] == "missing"
+    with np.load(learned_run / "demos.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["action"] = arrays["action"] * 0.5
+    with open(learned_run / "demos.npz", "wb") as handle:
+        np.savez_compressed(handle, **arrays)
+    states = _states(capsys, learned_run)
+    assert states["demos"] == "stale (inputs or outputs changed)"  # its output is not what it wrote
+    assert states["features"] == "stale (inputs or outputs changed)"
