@@ -7,6 +7,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from common.files import file_digest
+
 
 class Policy(Protocol):
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...
@@ -84,12 +86,14 @@ class Saved:
     path: Path
 
     def build(self, chunk: int, like: Any = None) -> Policy:
-        return _cached_model(self.path, self.path.stat().st_mtime_ns if self.path.exists() else 0, like)
+        # Keyed by content: a model file rewritten within one mtime tick, or copied over with its old
+        # mtime, must not be served from the cache.
+        return _cached_model(self.path, file_digest(self.path), like)
 
 
 PolicySpec = Scripted | Random | Saved
 
 
 @functools.lru_cache(maxsize=8)
-def _cached_model(path: Path, mtime_ns: int, like: Any) -> SB3Policy:
+def _cached_model(path: Path, digest: str | None, like: Any) -> SB3Policy:
     return SB3Policy.load(path, like)

@@ -5,10 +5,10 @@ without loading torch, SB3, the simulator, cvxpy or matplotlib.
 """
 
 import argparse
+import importlib
 import signal
 import sys
 import traceback
-from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
@@ -95,38 +95,21 @@ def _run_dir(args: argparse.Namespace) -> Path:
     raise UserError("pass --run-dir DIR (or --config CONFIG to use runs/<config name>)")
 
 
-def _stage_steps(stage: str, config: "Config", paths: "RunPaths", args: argparse.Namespace) -> list[Callable]:
-    """The functions one stage runs, importing only that stage's module."""
-    force, log = args.force, _log
-    if stage == "expert":
-        from irl.pipeline.expert import run_expert
-
-        return [lambda: run_expert(config, paths, force, log)]
-    if stage == "demos":
-        from irl.pipeline.demos import run_demos
-
-        return [lambda: run_demos(config, paths, force, log)]
-    if stage == "features":
-        from irl.pipeline.features import run_features
-
-        return [lambda: run_features(config, paths, force, log)]
-    if stage == "learn":
-        from irl.pipeline.learn import run_learn, write_irl_summary
-
-        methods = [args.method] if getattr(args, "method", None) else list(config.irl.methods)
-        return [lambda m=m: run_learn(config, paths, m, force, log) for m in methods] + [
-            lambda: write_irl_summary(config, paths)
-        ]
-    if stage == "evaluate":
-        from irl.pipeline.evaluate import run_evaluate
-
-        return [lambda: run_evaluate(config, paths, force, log)]
-    from irl.report.stage import run_report
-
-    return [lambda: run_report(config, paths, force, log)]
+#: Each stage's module and function, imported only when the stage runs; in pipeline order.
+STAGES: dict[str, tuple[str, str]] = {
+    "expert": ("irl.pipeline.expert", "run_expert"),
+    "demos": ("irl.pipeline.demos", "run_demos"),
+    "features": ("irl.pipeline.features", "run_features"),
+    "learn": ("irl.pipeline.learn", "run_learn_stage"),
+    "evaluate": ("irl.pipeline.evaluate", "run_evaluate"),
+    "report": ("irl.report.stage", "run_report"),
+}
 
 
-PIPELINE = ("expert", "demos", "features", "learn", "evaluate", "report")
+def _run_stage(stage: str, config: "Config", paths: "RunPaths", args: argparse.Namespace) -> None:
+    module, function = STAGES[stage]
+    options = {"methods": [args.method]} if stage == "learn" and getattr(args, "method", None) else {}
+    getattr(importlib.import_module(module), function)(config, paths, args.force, _log, **options)
 
 
 def run(args: argparse.Namespace) -> None:
@@ -148,9 +131,8 @@ def run(args: argparse.Namespace) -> None:
         for stage, state in stage_status(config, paths).items():
             _log(f"{stage}: {state}")
         return None
-    for stage in PIPELINE if args.stage == "pipeline" else (args.stage,):
-        for step in _stage_steps(stage, config, paths, args):
-            step()
+    for stage in STAGES if args.stage == "pipeline" else (args.stage,):
+        _run_stage(stage, config, paths, args)
 
 
 class _Terminated(KeyboardInterrupt):

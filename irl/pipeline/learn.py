@@ -1,6 +1,6 @@
 """The learn stage: one method's IRL loop on the Panda arm, resumable iteration by iteration.
 
-:func:`irl.maths.run_irl` owns the loop; :class:`MethodRun` gives it the two steps it calls (train an
+:func:`irl.maths.loop.run_irl` owns the loop; :class:`MethodRun` gives it the two steps it calls (train an
 apprentice on w, estimate a policy's mu) and persists each finished iteration. Iteration ``i`` is built
 in a private staging folder (its apprentice model, then its JSON files) and renamed onto ``iter_NNN``
 in one step, so a folder that exists is complete.
@@ -9,6 +9,7 @@ in one step, so a folder that exists is complete.
 import dataclasses
 import shutil
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -31,7 +32,8 @@ from experts.seeding import Stream, episode_seeds
 from experts.training import EarlyStop, save_model, train
 from features import LinearReward, estimate_feature_expectations, get_feature_map
 from irl.config import Config
-from irl.maths.loop import Iteration, LoopResult, Method, run_irl
+from irl.maths.loop import Iteration, LoopResult, run_irl
+from irl.maths.methods import Method
 from irl.maths.mixture import mixture_weights
 from irl.pipeline.freshness import Log, StageStamp, digests
 from irl.pipeline.history import commit_iteration, load_history, load_iterations
@@ -237,6 +239,15 @@ def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Lo
         return
     MethodRun(config, paths, method, log).run(force)
     stamp.record()
+
+
+def run_learn_stage(
+    config: Config, paths: RunPaths, force: bool, log: Log, methods: Sequence[str] | None = None
+) -> None:
+    """``irl learn``: the loop of each method (every one of [irl] methods by default), then the summary."""
+    for method in config.irl.methods if methods is None else methods:
+        run_learn(config, paths, method, force, log)
+    write_irl_summary(config, paths)
 
 
 def history_record(
