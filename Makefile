@@ -24,19 +24,19 @@ LEARNED := $(RUN)/irl/summary.json
 EVALUATION := $(RUN)/evaluation.json
 REPORT := $(RUN)/report/index.html
 
-.PHONY: help install run expert demos features irl evaluate report status test test-all lint bench
+.PHONY: help install run expert demos features irl evaluate report status sweep test test-all lint bench
 
 ## help     : list the targets
 help:
 	@grep -E '^## ' $(MAKEFILE_LIST) | sed 's/^## /  make /'
 	@echo "  variables: CONFIG=$(CONFIG) RUN=$(RUN)"
 
-## install  : create $(VENV) and install the project with its dev tools (done on demand)
+## install  : create $(VENV) and install the project, Ray for sweeps and the dev tools (done on demand)
 install: $(INSTALLED)
 $(INSTALLED): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip
-	$(VENV)/bin/pip install --quiet -e '.[dev]'
+	$(VENV)/bin/pip install --quiet -e '.[dev,sweep]'
 	touch $@
 
 $(PARAMS) &: $(CONFIG) | $(INSTALLED)
@@ -79,6 +79,11 @@ $(REPORT): $(P)/report.toml $(EVALUATION)
 ## status   : which stages of RUN are up to date
 status: | $(INSTALLED)
 	@$(IRL) status --run-dir $(RUN)
+
+## sweep    : one pipeline per seed of SEEDS as Ray tasks -> RUN/seeds/<seed>/, RUN/sweep/
+SEEDS ?= 0-4
+sweep: | $(INSTALLED)
+	$(IRL) sweep --config $(CONFIG) --run-dir $(RUN) --seeds $(SEEDS)
 
 ## test     : the fast suite: unit tests and one smoke pipeline (under 3 minutes on 2 cores)
 test: | $(INSTALLED)

@@ -5,20 +5,15 @@ without loading torch, SB3, the simulator, cvxpy or matplotlib.
 """
 
 import argparse
-import importlib
 import signal
 import sys
 import traceback
 from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from common.errors import UserError
 from irl.maths.methods import METHODS
-
-if TYPE_CHECKING:
-    from irl.config import Config
-    from irl.pipeline.rundir import RunPaths
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USER = 0, 1, 2
 EXIT_SIGNAL = 128  # plus the signal number, as shells report a process killed by a signal
@@ -62,6 +57,7 @@ def _parser() -> argparse.ArgumentParser:
         "configure": "only resolve the config and record it in the run folder",
         "bench": "benchmark rollouts, expert training and the IRL loop; print a table, write JSON",
         "status": "say which stages are up to date, stale or missing",
+        "sweep": "run the pipeline once per seed as Ray tasks; statistics over seeds",
     }
     commands = {name: sub.add_parser(name, parents=[common], help=text) for name, text in helps.items()}
     commands["expert"].add_argument(
@@ -74,6 +70,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     commands["bench"].add_argument(
         "--out", type=Path, default=Path("runs/bench.json"), help="JSON output file"
+    )
+    commands["sweep"].add_argument("--seeds", required=True, help="seeds to run, e.g. 0-4 or 0,2,5")
+    commands["sweep"].add_argument(
+        "--address", help="join the Ray cluster at host:port (default: RAY_ADDRESS, else a local one)"
     )
     return parser
 
@@ -95,23 +95,6 @@ def _run_dir(args: argparse.Namespace) -> Path:
     raise UserError("pass --run-dir DIR (or --config CONFIG to use runs/<config name>)")
 
 
-#: Each stage's module and function, imported only when the stage runs; in pipeline order.
-STAGES: dict[str, tuple[str, str]] = {
-    "expert": ("irl.pipeline.expert", "run_expert"),
-    "demos": ("irl.pipeline.demos", "run_demos"),
-    "features": ("irl.pipeline.features", "run_features"),
-    "learn": ("irl.pipeline.learn", "run_learn_stage"),
-    "evaluate": ("irl.pipeline.evaluate", "run_evaluate"),
-    "report": ("irl.report.stage", "run_report"),
-}
-
-
-def _run_stage(stage: str, config: "Config", paths: "RunPaths", args: argparse.Namespace) -> None:
-    module, function = STAGES[stage]
-    options = {"methods": [args.method]} if stage == "learn" and getattr(args, "method", None) else {}
-    getattr(importlib.import_module(module), function)(config, paths, args.force, _log, **options)
-
-
 def run(args: argparse.Namespace) -> None:
     from irl.pipeline.rundir import prepare_run
 
@@ -119,6 +102,17 @@ def run(args: argparse.Namespace) -> None:
         from irl.bench import run_bench
 
         run_bench(args.run_dir or Path("runs/reach"), args.quick, args.out, _log)
+        return None
+
+    if args.stage == "sweep":
+        from irl.sweep import parse_seeds, run_sweep
+
+        if args.config is None:
+            raise UserError("irl sweep needs --config CONFIG, the experiment every seed runs")
+        seeds = parse_seeds(args.seeds)
+        run_sweep(
+            args.config, _run_dir(args), seeds, address=args.address, overrides=args.overrides, log=_log
+        )
         return None
 
     config, paths = prepare_run(_run_dir(args), args.config, args.overrides + _shortcut_overrides(args))
@@ -131,8 +125,11 @@ def run(args: argparse.Namespace) -> None:
         for stage, state in stage_status(config, paths).items():
             _log(f"{stage}: {state}")
         return None
+    from irl.pipeline.run import STAGES, run_stage
+
+    options = {"methods": [args.method]} if getattr(args, "method", None) else {}
     for stage in STAGES if args.stage == "pipeline" else (args.stage,):
-        _run_stage(stage, config, paths, args)
+        run_stage(stage, config, paths, args.force, _log, **(options if stage == "learn" else {}))
 
 
 class _Terminated(KeyboardInterrupt):

@@ -1,7 +1,7 @@
 """The dependency direction of the design, from numpy up to the command line.
 
-common, features (numpy) <- irl.maths (+ cvxpy) <- experts (+ SB3, torch, the simulator; never irl)
-<- irl.pipeline, irl.bench, irl.cli <- irl.report (+ matplotlib, nowhere else).
+common, features (numpy) <- irl.maths (+ cvxpy, scipy) <- experts (+ SB3, torch, the simulator; never
+irl) <- irl.pipeline, irl.bench, irl.cli <- irl.report (+ matplotlib, nowhere else); Ray only in irl.sweep.
 """
 
 import ast
@@ -53,7 +53,7 @@ def test_the_bottom_layers_use_numpy_only(path):
 
 @pytest.mark.parametrize("path", _files("irl", "maths"), ids=_ids)
 def test_irl_maths_needs_only_numpy_cvxpy_and_features(path):
-    assert _outside(_imports(path), {"numpy", "cvxpy", "common", "features", "irl.maths"}) == set()
+    assert _outside(_imports(path), {"numpy", "cvxpy", "scipy", "common", "features", "irl.maths"}) == set()
 
 
 @pytest.mark.parametrize("path", _files("experts"), ids=_ids)
@@ -63,12 +63,14 @@ def test_the_simulator_layer_never_imports_irl(path):
 
 
 @pytest.mark.parametrize("path", _files("irl"), ids=_ids)
-def test_matplotlib_only_in_the_report_and_the_simulator_only_in_the_pipeline(path):
+def test_matplotlib_only_in_the_report_the_simulator_in_the_pipeline_ray_in_the_sweep(path):
     imported = {n.split(".")[0] for n in _imports(path)}
     if "report" not in path.relative_to(ROOT).parts:
         assert "matplotlib" not in imported
-    if path.parent.name not in ("pipeline",) and path.name not in ("bench.py",):
+    if path.parent.name != "pipeline" and path.name not in ("bench.py", "sweep.py"):
         assert imported & SIMULATOR == set()
+    if path.relative_to(ROOT) != Path("irl/sweep.py"):
+        assert "ray" not in imported
 
 
 def test_the_layering_check_sees_an_import_of_irl_in_experts(tmp_path):

@@ -1,6 +1,7 @@
-"""Confidence intervals and the true-task summary of a policy's rollouts."""
+"""Confidence intervals, the true-task summary of a policy's rollouts, and statistics over seeds."""
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -49,3 +50,35 @@ def summarise_true_task(final_success: np.ndarray, returns: np.ndarray) -> dict[
         "return_ci95": [low, high],
         "episodes": episodes,
     }
+
+
+def iqm(values: np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle 50% (Agarwal et al. 2021), ``trim_mean(x, 0.25)``."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(values, dtype=np.float64), 0.25))
+
+
+def describe_over_seeds(values: Sequence[float], rng: np.random.Generator) -> dict[str, Any]:
+    """Mean and IQM over seeds, each with a 95% percentile-bootstrap interval.
+
+    The percentile method, not BCa: BCa's acceleration is undefined when every seed scores the same
+    (success 1.0 everywhere is common here). With fewer than two seeds there is no interval (None).
+    """
+    from scipy.stats import bootstrap
+
+    x = np.asarray(values, dtype=np.float64)
+    entry: dict[str, Any] = {"n": int(x.size), "values": x.tolist()}
+    for name, statistic in (("mean", np.mean), ("iqm", iqm)):
+        entry[name] = float(statistic(x))
+        if x.size < 2 or np.all(x == x[0]):
+            entry[f"{name}_ci95"] = None if x.size < 2 else [float(x[0]), float(x[0])]
+            continue
+        result = bootstrap(
+            (x,), statistic, method="percentile", confidence_level=0.95, n_resamples=2000, rng=rng
+        )
+        entry[f"{name}_ci95"] = [
+            float(result.confidence_interval.low),
+            float(result.confidence_interval.high),
+        ]
+    return entry

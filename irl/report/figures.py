@@ -11,18 +11,18 @@ from matplotlib.ticker import MaxNLocator
 from common.files import atomic_path
 
 
-def _subplots(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (6, 4), **kwargs: Any) -> Any:
+def new_figure(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (6, 4), **kwargs: Any) -> Any:
     fig = Figure(figsize=figsize)
     return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
-def _save(fig: Any, path: Path) -> None:
+def save_figure(fig: Any, path: Path) -> None:
     with atomic_path(path) as tmp, open(tmp, "wb") as handle:
         fig.savefig(handle, format="png", dpi=110, bbox_inches="tight")
 
 
 def plot_margins(histories: dict[str, dict], path: Path) -> None:
-    fig, ax = _subplots(figsize=(6, 4))
+    fig, ax = new_figure(figsize=(6, 4))
     for method, h in histories.items():
         its = [it for it in h["iterations"] if it["t"] is not None]
         xs = [it["index"] for it in its] + [len(h["iterations"])]
@@ -33,11 +33,11 @@ def plot_margins(histories: dict[str, dict], path: Path) -> None:
     ax.set(xlabel="iteration i", ylabel="margin t^(i)", title="Margin t per iteration", yscale="log")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_distance_and_success(histories: dict[str, dict], evaluation: dict, path: Path) -> None:
-    fig, (left, right) = _subplots(1, 2, figsize=(11, 4))
+    fig, (left, right) = new_figure(1, 2, figsize=(11, 4))
     for method, h in histories.items():
         its = h["iterations"]
         left.plot(
@@ -61,11 +61,11 @@ def plot_distance_and_success(histories: dict[str, dict], evaluation: dict, path
     for ax in (left, right):
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.legend()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_weights(histories: dict[str, dict], path: Path) -> None:
-    fig, axes = _subplots(1, len(histories), figsize=(6 * len(histories), 4), squeeze=False)
+    fig, axes = new_figure(1, len(histories), figsize=(6 * len(histories), 4), squeeze=False)
     for ax, (method, h) in zip(axes[0], histories.items(), strict=True):
         its = [it for it in h["iterations"] if it["w"] is not None]
         names, width = h["components"], 0.8 / max(1, len(its))
@@ -76,7 +76,7 @@ def plot_weights(histories: dict[str, dict], path: Path) -> None:
         ax.axhline(0, color="black", lw=0.5)
         ax.set(title=f"{method}: learned w per iteration (unit norm)", ylabel="weight")
         ax.legend(fontsize="small")
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_mu_components(histories: dict[str, dict], evaluation: dict, path: Path) -> None:
@@ -84,14 +84,14 @@ def plot_mu_components(histories: dict[str, dict], evaluation: dict, path: Path)
     bars = {"mu_E (demonstrations)": evaluation["mu_expert_demos"]}
     for method in histories:
         bars[f"{method} mixture (evaluated)"] = evaluation["policies"][f"{method}/mixture"]["mu"]
-    fig, ax = _subplots(figsize=(7, 4))
+    fig, ax = new_figure(figsize=(7, 4))
     width = 0.8 / len(bars)
     for j, (label, mu) in enumerate(bars.items()):
         ax.bar(np.arange(len(names)) + j * width, mu, width, label=label)
     ax.set_xticks(np.arange(len(names)) + width * (len(bars) - 1) / 2, names)
     ax.set(ylabel="discounted feature expectation", title="mu_E against each method's mixture", ylim=(0, 1))
     ax.legend(fontsize="small")
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def chosen_policies(histories: dict[str, dict]) -> list[str]:
@@ -107,7 +107,7 @@ def plot_paths(paths_file: Path, names: list[str], episodes: int, threshold: flo
     """The first ``episodes`` evaluation paths of each policy in ``names``: top and side views."""
     with np.load(paths_file) as data:
         arrays = {k: data[k][:episodes] for k in data.files}
-    fig, axes = _subplots(2, len(names), figsize=(4 * len(names), 8.5), squeeze=False)
+    fig, axes = new_figure(2, len(names), figsize=(4 * len(names), 8.5), squeeze=False)
     for col, name in enumerate(names):
         achieved, goals = arrays[f"{name}/achieved_goal"], arrays[f"{name}/desired_goal"]
         for row, (a, b, label) in enumerate(((0, 1, "top view (x, y)"), (0, 2, "side view (x, z)"))):
@@ -122,4 +122,4 @@ def plot_paths(paths_file: Path, names: list[str], episodes: int, threshold: flo
             )
     fig.suptitle("End-effector paths (o start, * goal, disc = 5 cm success radius)")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)

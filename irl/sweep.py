@@ -1,0 +1,253 @@
+"""``irl sweep``: one full pipeline per seed as Ray tasks, then statistics over the seeds.
+
+Each seed is an ordinary run folder, ``runs/<name>/seeds/<seed>/``, made by the same stage functions as
+``irl pipeline`` with ``run.seed`` set, so its numbers equal a single run with that seed. A seed whose
+stages are all up to date is not submitted again; a seed that fails is reported with its one-line error
+and does not stop the others. Ray is imported here and nowhere else in the product.
+"""
+
+import os
+import re
+import socket
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from common.errors import UserError
+from common.files import read_json, write_json
+from irl.config import load_config
+from irl.maths.stats import describe_over_seeds
+from irl.pipeline.freshness import Log, stage_status
+from irl.pipeline.run import run_pipeline
+from irl.pipeline.rundir import prepare_run
+
+#: What the task of one seed records in its run folder when it ends.
+SEED_RESULT = "sweep_seed.json"
+CONNECT_TIMEOUT_S = 5.0
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-4"`` -> [0, 1, 2, 3, 4]; ``"0,3,7"``, ``"0-2,5"`` and ``"3"`` work too; no seed is an error."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        match = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
+        if match is None:
+            raise UserError(f"--seeds {text!r}: {part!r} is not a seed or a range like 0-4")
+        low, high = int(match.group(1)), int(match.group(2) or match.group(1))
+        seeds += [s for s in range(low, high + 1) if s not in seeds]
+    if not seeds:
+        raise UserError(f"--seeds {text!r} names no seed; give a range like 0-4 with low <= high")
+    return seeds
+
+
+def seed_overrides(overrides: Sequence[str], seed: int) -> list[str]:
+    """The seed's config: the sweep's, with its own root seed and one rollout worker per task."""
+    return [*overrides, f"run.seed={seed}", "compute.workers=1"]
+
+
+def seed_dir(run_dir: Path, seed: int) -> Path:
+    return run_dir / "seeds" / str(seed)
+
+
+def run_seed(config_path: str, run_dir: str, overrides: list[str]) -> dict[str, Any]:
+    """The whole pipeline of one seed (a Ray task): its status, wall time and one-line error if any.
+
+    Progress goes to ``pipeline.log`` in the seed's folder, not to the sweep's terminal.
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    folder, start = Path(run_dir), time.perf_counter()
+    result: dict[str, Any] = {"status": "done", "error": None}
+    try:
+        config, paths = prepare_run(folder, Path(config_path), overrides)
+        with open(folder / "pipeline.log", "a", encoding="utf-8") as handle:
+            run_pipeline(config, paths, False, lambda line: print(line, file=handle, flush=True))
+    except UserError as exc:
+        result = {"status": "failed", "error": str(exc)}
+    except Exception as exc:  # noqa: BLE001  (one seed's crash is reported, the others go on)
+        result = {"status": "failed", "error": f"internal error: {type(exc).__name__}: {exc}"}
+    result["wall_s"] = round(time.perf_counter() - start, 3)
+    if folder.is_dir():
+        write_json(folder / SEED_RESULT, result)
+    return result
+
+
+def _is_finished(config_path: Path, run_dir: Path, overrides: list[str]) -> bool:
+    """Every stage of the seed is up to date and its last task succeeded."""
+    record = run_dir / SEED_RESULT
+    if not record.is_file():
+        return False
+    try:
+        config, paths = prepare_run(run_dir, config_path, overrides)
+        done = read_json(record, "seed result", "sweep").get("status") == "done"
+    except UserError:
+        return False  # the task will meet the same problem and report it
+    return done and all(state == "up to date" for state in stage_status(config, paths).values())
+
+
+def _check_reachable(address: str) -> None:
+    """Fail within a few seconds, with one line, when nothing listens at ``host:port``."""
+    if address == "auto":
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise UserError(f"--address {address!r} must look like host:port (or ray://host:port, or auto)")
+    try:
+        socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise UserError(
+            f"no Ray cluster answers at {address} ({exc.strerror or exc}) within {CONNECT_TIMEOUT_S:g} s; "
+            "start one with `ray start --head` or leave out --address for a local one"
+        ) from None
+
+
+@contextmanager
+def ray_cluster(address: str | None, num_cpus: int | None = None) -> Iterator[Any]:
+    """Join the cluster at ``address`` (or ``RAY_ADDRESS``), or start a local one on this machine's
+    cores without a dashboard; shut the connection (and a local cluster) down afterwards."""
+    try:
+        import ray
+    except ImportError:
+        raise UserError("Ray is not installed; run `make sweep` or `pip install -e '.[sweep]'`") from None
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    if address is not None:
+        _check_reachable(address)
+    options: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
+    try:
+        if address is None:
+            ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False, **options)
+        else:
+            ray.init(address=address, **options)
+    except ConnectionError as exc:
+        raise UserError(f"cannot join the Ray cluster at {address}: {exc}") from None
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def run_sweep(
+    config_path: Path,
+    run_dir: Path,
+    seeds: list[int],
+    *,
+    address: str | None,
+    overrides: Sequence[str],
+    log: Log,
+    task: Callable[[str, str, list[str]], dict[str, Any]] = run_seed,
+    num_cpus: int | None = None,
+) -> dict[str, Any]:
+    """Run the pipeline of every unfinished seed as a Ray task, then write the sweep's summary and report.
+
+    ``task`` is the function each Ray task runs (tests wrap it to stop at a known point); ``num_cpus``
+    sizes a local cluster (default: the machine's cores).
+    """
+    load_config(config_path, list(overrides))  # a config error is reported once, before any task
+    per_seed = {s: seed_overrides(overrides, s) for s in seeds}
+    pending = [s for s in seeds if not _is_finished(config_path, seed_dir(run_dir, s), per_seed[s])]
+    for seed in sorted(set(seeds) - set(pending)):
+        log(f"sweep: seed {seed} is up to date")
+    results: dict[int, dict[str, Any]] = {}
+    if pending:
+        start = time.perf_counter()
+        with ray_cluster(address, num_cpus) as ray:
+            remote = ray.remote(num_cpus=1, max_retries=0)(task)
+            waiting = {
+                remote.remote(str(config_path), str(seed_dir(run_dir, s)), per_seed[s]): s for s in pending
+            }
+            log(f"sweep: {len(waiting)} seed(s) submitted to Ray ({ray.cluster_resources().get('CPU')} CPUs)")
+            while waiting:
+                [ready], _ = ray.wait(list(waiting), num_returns=1)
+                seed, result = waiting.pop(ready), ray.get(ready)
+                results[seed] = result
+                outcome = "done" if result["status"] == "done" else f"failed: {result['error']}"
+                log(f"sweep: seed {seed} {outcome} ({result['wall_s']:.0f} s)")
+        log(f"sweep: {len(pending)} seed(s) ran in {time.perf_counter() - start:.0f} s")
+    summary = summarise_seeds({s: seed_dir(run_dir, s) for s in seeds}, results)
+    write_json(run_dir / "sweep" / "summary.json", summary)
+    from irl.report.sweep import write_sweep_report
+
+    write_sweep_report(summary, run_dir / "sweep" / "report")
+    log(f"sweep: {summary['finished']} of {len(seeds)} seed(s) finished -> {run_dir / 'sweep'}")
+    return summary
+
+
+def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
+    """What one seed produced: its task's result and, when it finished, the numbers of its run."""
+    if result is None:  # not run by this sweep: it was up to date
+        result = read_json(folder / SEED_RESULT, "seed result", "sweep")
+    record: dict[str, Any] = {**result}
+    if result["status"] != "done":
+        return record
+    evaluation = read_json(folder / "evaluation.json", "evaluation", "evaluate")
+    expert = read_json(folder / "expert" / "metrics.json", "expert metrics", "expert")
+    summary = read_json(folder / "irl" / "summary.json", "IRL summary", "learn")
+    record["policies"] = {
+        name: {k: entry[k] for k in ("success_rate", "normalised_mean_return")}
+        for name, entry in evaluation["policies"].items()
+        if entry["kind"] in ("expert", "random", "mixture")
+    }
+    record["methods"] = {
+        m: {
+            "apprentices": s["apprentices"],
+            "converged": s["stop_reason"] == "converged",
+            "apprentice_env_steps": s["apprentice_env_steps"],
+        }
+        for m, s in summary.items()
+    }
+    record["env_steps"] = int(expert.get("timesteps", 0)) + sum(
+        s["apprentice_env_steps"] for s in summary.values()
+    )
+    return record
+
+
+def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """``summary.json``: per seed what it produced; per policy and method, mean and IQM over the
+    finished seeds, each with a 95% percentile-bootstrap interval."""
+    records = {s: _seed_record(folder, results.get(s)) for s, folder in folders.items()}
+    done = {s: r for s, r in records.items() if r["status"] == "done"}
+    rng = np.random.default_rng(0)  # the intervals are reproducible too
+
+    def over(values: list[float]) -> dict[str, Any] | None:
+        return describe_over_seeds(values, rng) if values else None
+
+    names = sorted({p for r in done.values() for p in r["policies"]}, key=_policy_order)
+    methods = sorted({m for r in done.values() for m in r["methods"]})
+
+    def of_method(method: str, key: str) -> list[float]:
+        return [r["methods"][method][key] for r in done.values()]
+
+    return {
+        "seeds": list(folders),
+        "finished": len(done),
+        "failed": {str(s): r["error"] for s, r in records.items() if r["status"] != "done"},
+        "policies": {
+            name: {
+                metric: over([r["policies"][name][metric] for r in done.values() if name in r["policies"]])
+                for metric in ("success_rate", "normalised_mean_return")
+            }
+            for name in names
+        },
+        "methods": {
+            m: {
+                "converged_seeds": sum(r["methods"][m]["converged"] for r in done.values()),
+                "apprentices": over([r["methods"][m]["apprentices"] for r in done.values()]),
+                "apprentice_env_steps": over(
+                    [r["methods"][m]["apprentice_env_steps"] for r in done.values()]
+                ),
+            }
+            for m in methods
+        },
+        "env_steps": over([r["env_steps"] for r in done.values()]),
+        "wall_s": over([r["wall_s"] for r in done.values()]),
+        "per_seed": {str(s): r for s, r in records.items()},
+    }
+
+
+def _policy_order(name: str) -> tuple[int, str]:
+    return ({"expert": 0, "random": 1}.get(name, 2), name)
