@@ -157,13 +157,20 @@ def run_sweep(
         start = time.perf_counter()
         with ray_cluster(address, num_cpus) as ray:
             remote = ray.remote(num_cpus=1, max_retries=0)(task)
+            # Absolute paths: a worker's working directory need not be the driver's.
+            config_file = str(config_path.resolve())
             waiting = {
-                remote.remote(str(config_path), str(seed_dir(run_dir, s)), per_seed[s]): s for s in pending
+                remote.remote(config_file, str(seed_dir(run_dir, s).resolve()), per_seed[s]): s
+                for s in pending
             }
             log(f"sweep: {len(waiting)} seed(s) submitted to Ray ({ray.cluster_resources().get('CPU')} CPUs)")
             while waiting:
                 [ready], _ = ray.wait(list(waiting), num_returns=1)
-                seed, result = waiting.pop(ready), ray.get(ready)
+                seed = waiting.pop(ready)
+                try:
+                    result = ray.get(ready)
+                except ray.exceptions.RayError as exc:  # the worker died: this seed fails, the rest go on
+                    result = {"status": "failed", "error": str(exc).splitlines()[0], "wall_s": 0.0}
                 results[seed] = result
                 outcome = "done" if result["status"] == "done" else f"failed: {result['error']}"
                 log(f"sweep: seed {seed} {outcome} ({result['wall_s']:.0f} s)")
