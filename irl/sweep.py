@@ -1,7 +1,8 @@
-"""``irl sweep``: one full pipeline per seed as Ray tasks, then statistics over the seeds.
+"""``irl sweep``: one full pipeline per seed on Ray, then statistics over the seeds.
 
 Each seed is an ordinary run folder, ``runs/<name>/seeds/<seed>/``, made by the same stage functions as
-``irl pipeline`` with ``run.seed`` set, so its numbers equal a single run with that seed. A seed whose
+``irl pipeline`` with ``run.seed`` set, so its numbers equal a single run with that seed. A seed runs as
+a few dependent Ray tasks (see :func:`seed_parts`), each on one CPU. A seed whose
 stages are all up to date is not submitted again; a seed that fails is reported with its one-line error
 and does not stop the others. Ray is imported here and nowhere else in the product.
 """
@@ -22,7 +23,7 @@ from common.files import read_json, write_json
 from irl.config import load_config
 from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log, stage_status
-from irl.pipeline.run import run_pipeline
+from irl.pipeline.run import run_stage
 from irl.pipeline.rundir import prepare_run
 
 #: What the task of one seed records in its run folder when it ends.
@@ -53,11 +54,18 @@ def seed_dir(run_dir: Path, seed: int) -> Path:
     return run_dir / "seeds" / str(seed)
 
 
-def run_seed(config_path: str, run_dir: str, overrides: list[str]) -> dict[str, Any]:
-    """The whole pipeline of one seed (a Ray task): its status, wall time and one-line error if any.
+def run_seed_part(
+    config_path: str, run_dir: str, overrides: list[str], stages: list[str], *before: dict[str, Any]
+) -> dict[str, Any]:
+    """Some stages of one seed's pipeline (a Ray task), once the parts it depends on (``before``) are done.
 
+    ``stages`` are names of :data:`irl.pipeline.run.STAGES`, or ``learn:<method>`` for one method's loop.
+    A failed part passes its error on, so the seed reports the first problem it met, on one line.
     Progress goes to ``pipeline.log`` in the seed's folder, not to the sweep's terminal.
     """
+    failed = next((b for b in before if b["status"] != "done"), None)
+    if failed is not None:
+        return {**failed, "wall_s": 0.0}
     import torch
 
     torch.set_num_threads(1)
@@ -66,15 +74,23 @@ def run_seed(config_path: str, run_dir: str, overrides: list[str]) -> dict[str, 
     try:
         config, paths = prepare_run(folder, Path(config_path), overrides)
         with open(folder / "pipeline.log", "a", encoding="utf-8") as handle:
-            run_pipeline(config, paths, False, lambda line: print(line, file=handle, flush=True))
+            log = lambda line: print(line, file=handle, flush=True)  # noqa: E731
+            for stage in stages:
+                name, _, method = stage.partition(":")
+                run_stage(name, config, paths, False, log, **({"methods": [method]} if method else {}))
     except UserError as exc:
         result = {"status": "failed", "error": str(exc)}
     except Exception as exc:  # noqa: BLE001  (one seed's crash is reported, the others go on)
         result = {"status": "failed", "error": f"internal error: {type(exc).__name__}: {exc}"}
     result["wall_s"] = round(time.perf_counter() - start, 3)
-    if folder.is_dir():
-        write_json(folder / SEED_RESULT, result)
     return result
+
+
+def seed_parts(methods: Sequence[str]) -> tuple[list[str], list[list[str]], list[str]]:
+    """A seed's pipeline as Ray tasks: the stages before learning; one task per IRL method, which run in
+    parallel; then the IRL summary, evaluation and report. Finer tasks than a whole pipeline let the
+    cluster's cores stay busy when the seeds do not divide evenly among them."""
+    return ["expert", "demos", "features"], [[f"learn:{m}"] for m in methods], ["learn", "evaluate", "report"]
 
 
 def _is_finished(config_path: Path, run_dir: Path, overrides: list[str]) -> bool:
@@ -139,15 +155,15 @@ def run_sweep(
     address: str | None,
     overrides: Sequence[str],
     log: Log,
-    task: Callable[[str, str, list[str]], dict[str, Any]] = run_seed,
+    task: Callable[..., dict[str, Any]] = run_seed_part,
     num_cpus: int | None = None,
 ) -> dict[str, Any]:
-    """Run the pipeline of every unfinished seed as a Ray task, then write the sweep's summary and report.
+    """Run the pipeline of every unfinished seed on Ray, then write the sweep's summary and report.
 
-    ``task`` is the function each Ray task runs (tests wrap it to stop at a known point); ``num_cpus``
-    sizes a local cluster (default: the machine's cores).
+    ``task`` is the function each Ray task runs (:func:`run_seed_part`; tests wrap it to stop at a
+    known point); ``num_cpus`` sizes a local cluster (default: the machine's cores).
     """
-    load_config(config_path, list(overrides))  # a config error is reported once, before any task
+    methods = load_config(config_path, list(overrides)).irl.methods  # a config error: once, before any task
     per_seed = {s: seed_overrides(overrides, s) for s in seeds}
     pending = [s for s in seeds if not _is_finished(config_path, seed_dir(run_dir, s), per_seed[s])]
     for seed in sorted(set(seeds) - set(pending)):
@@ -156,24 +172,30 @@ def run_sweep(
     if pending:
         start = time.perf_counter()
         with ray_cluster(address, num_cpus) as ray:
-            remote = ray.remote(num_cpus=1, max_retries=0)(task)
+            part = ray.remote(num_cpus=1, max_retries=0)(task)
             # Absolute paths: a worker's working directory need not be the driver's.
-            config_file = str(config_path.resolve())
-            waiting = {
-                remote.remote(config_file, str(seed_dir(run_dir, s).resolve()), per_seed[s]): s
-                for s in pending
-            }
-            log(f"sweep: {len(waiting)} seed(s) submitted to Ray ({ray.cluster_resources().get('CPU')} CPUs)")
+            config_file, root = str(config_path.resolve()), run_dir.resolve()
+            first, learns, last = seed_parts(methods)
+            waiting = {}
+            for s in pending:
+                args = (config_file, str(seed_dir(root, s)), per_seed[s])
+                prep = part.remote(*args, first)
+                learned = [part.remote(*args, stages, prep) for stages in learns]
+                waiting[part.remote(*args, last, prep, *learned)] = (s, [prep, *learned])
+            log(f"sweep: {len(pending)} seed(s) submitted to Ray ({ray.cluster_resources().get('CPU')} CPUs)")
             while waiting:
                 [ready], _ = ray.wait(list(waiting), num_returns=1)
-                seed = waiting.pop(ready)
+                seed, earlier = waiting.pop(ready)
                 try:
                     result = ray.get(ready)
-                except ray.exceptions.RayError as exc:  # the worker died: this seed fails, the rest go on
+                    result["wall_s"] = round(sum(r["wall_s"] for r in ray.get(earlier)) + result["wall_s"], 3)
+                except ray.exceptions.RayError as exc:  # a worker died: this seed fails, the rest go on
                     result = {"status": "failed", "error": str(exc).splitlines()[0], "wall_s": 0.0}
                 results[seed] = result
+                if seed_dir(run_dir, seed).is_dir():
+                    write_json(seed_dir(run_dir, seed) / SEED_RESULT, result)
                 outcome = "done" if result["status"] == "done" else f"failed: {result['error']}"
-                log(f"sweep: seed {seed} {outcome} ({result['wall_s']:.0f} s)")
+                log(f"sweep: seed {seed} {outcome} ({result['wall_s']:.0f} s of work)")
         log(f"sweep: {len(pending)} seed(s) ran in {time.perf_counter() - start:.0f} s")
     summary = summarise_seeds({s: seed_dir(run_dir, s) for s in seeds}, results)
     write_json(run_dir / "sweep" / "summary.json", summary)

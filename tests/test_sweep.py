@@ -102,23 +102,23 @@ def test_a_seed_of_a_sweep_equals_a_single_run_with_that_seed(swept, tmp_path):
             np.testing.assert_allclose(in_sweep["policies"][name][key], entry[key], atol=1e-9, err_msg=name)
 
 
-# The driver runs the real sweep; seed 1's task waits, before its pipeline starts, once it has said so in
-# a marker file, so the SIGKILL provably lands with seed 0 finished and seed 1 not.
+# The driver runs the real sweep; seed 1's first task waits, before its pipeline starts, once it has said
+# so in a marker file, so the SIGKILL provably lands with seed 0 finished and seed 1 not.
 CHILD = """
 import sys, time
 from pathlib import Path
 
-from irl.sweep import run_seed, run_sweep
+from irl.sweep import run_seed_part, run_sweep
 
 marker = sys.argv[2]
 
 
-def seed_1_waits(config_path, run_dir, overrides):
+def seed_1_waits(config_path, run_dir, overrides, stages, *before):
     if run_dir.endswith("/1"):
         Path(marker).write_text("seed 1 started")
         while True:
             time.sleep(0.1)
-    return run_seed(config_path, run_dir, overrides)
+    return run_seed_part(config_path, run_dir, overrides, stages, *before)
 
 
 run_sweep(Path(sys.argv[3]), Path(sys.argv[1]), [0, 1], address=None, overrides=[], log=print,
