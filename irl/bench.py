@@ -182,9 +182,7 @@ def _first_mixture_meeting_bar(
             distance = float(np.linalg.norm(mu_expert - lam @ mus) / np.linalg.norm(mu_expert))
             if distance > QUALITY_DISTANCE:
                 continue  # no need to roll the mixture out
-            specs = [
-                Saved(paths.iteration_dir(method, a["index"]) / "apprentice.zip") for a in apprentices[:k]
-            ]
+            specs = [Saved(paths.apprentice_model(method, a["index"])) for a in apprentices[:k]]
             rng = np.random.default_rng([cfg.run.seed, k])
             success = float(mixture_episodes(runner, specs, lam, seeds, rng).final_success.mean())
             if success >= QUALITY_SUCCESS:

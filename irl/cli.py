@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> None:
 
     options = {"methods": [args.method]} if getattr(args, "method", None) else {}
     for stage in STAGES if args.stage == "pipeline" else (args.stage,):
-        run_stage(stage, config, paths, args.force, _log, **(options if stage == "learn" else {}))
+        run_stage(stage, config, paths, args.force, _log, **options)  # only `learn` has --method
 
 
 class _Terminated(KeyboardInterrupt):

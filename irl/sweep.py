@@ -23,8 +23,9 @@ from common.files import read_json, write_json
 from irl.config import load_config
 from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log, stage_status
+from irl.pipeline.records import load_evaluation
 from irl.pipeline.run import run_stage
-from irl.pipeline.rundir import prepare_run
+from irl.pipeline.rundir import RunPaths, prepare_run
 
 #: What the task of one seed records in its run folder when it ends.
 SEED_RESULT = "sweep_seed.json"
@@ -213,9 +214,10 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
     record: dict[str, Any] = {**result}
     if result["status"] != "done":
         return record
-    evaluation = read_json(folder / "evaluation.json", "evaluation", "evaluate")
-    expert = read_json(folder / "expert" / "metrics.json", "expert metrics", "expert")
-    summary = read_json(folder / "irl" / "summary.json", "IRL summary", "learn")
+    paths = RunPaths(folder)
+    evaluation = load_evaluation(paths.evaluation)
+    expert = read_json(paths.expert_metrics, "expert metrics", "expert")
+    summary = read_json(paths.irl_summary, "IRL summary", "learn")
     record["policies"] = {
         name: {k: entry[k] for k in ("success_rate", "normalised_mean_return")}
         for name, entry in evaluation["policies"].items()

@@ -78,7 +78,7 @@ def _score_method(
     lineage_steps: dict[int, int] = {}
     for it in history["iterations"][1:]:
         index = it["index"]
-        policies[index] = Saved(paths.iteration_dir(method, index) / "apprentice.zip")
+        policies[index] = Saved(paths.apprentice_model(method, index))
         steps[index] = it["metrics"].get("timesteps", 0)
         # A warm-started apprentice also embodies the training of the one it started from.
         lineage_steps[index] = steps[index] + lineage_steps.get(it["metrics"].get("warm_start_from"), 0)

@@ -9,6 +9,7 @@ file restored from a backup, a stage rerun that wrote the same bytes); a digest 
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from common.errors import UserError
 from common.files import file_digest, read_json, write_json
@@ -55,6 +56,16 @@ def digests(files: tuple[Path, ...], root: Path) -> Digests:
     return {str(p.relative_to(root)): file_digest(p) for p in files}
 
 
+def read_record(path: Path) -> Any:
+    """A digest record as written, or None when it is missing or damaged (the work is then redone)."""
+    if not path.is_file():
+        return None
+    try:
+        return read_json(path, "digest record", "pipeline")
+    except UserError:
+        return None
+
+
 class StageStamp:
     """The freshness record of one stage: check it before running, record it after success.
 
@@ -71,12 +82,8 @@ class StageStamp:
         """The stage's state: missing, up to date, or stale (inputs or outputs changed)."""
         if not all(p.exists() for p in self.files.outputs):
             return "missing"
-        stamp = self.paths.stamp(self.stage)
-        try:
-            recorded = read_json(stamp, "stamp", self.stage) if stamp.is_file() else None
-        except UserError:
-            recorded = None  # a damaged stamp only means the stage reruns
         current = {"inputs": self.inputs, "outputs": digests(self.files.outputs, self.paths.root)}
+        recorded = read_record(self.paths.stamp(self.stage))
         return "up to date" if recorded == current else "stale (inputs or outputs changed)"
 
     def skip(self, force: bool, log: Log) -> bool:

@@ -19,7 +19,6 @@ import numpy as np
 from common.errors import UserError
 from common.files import (
     make_staging_dir,
-    read_json,
     remove_leftovers,
     to_json,
     write_if_changed,
@@ -35,15 +34,14 @@ from irl.config import Config
 from irl.maths.loop import Iteration, LoopResult, run_irl
 from irl.maths.methods import Method
 from irl.maths.mixture import mixture_weights
-from irl.pipeline.freshness import Log, StageStamp, digests
-from irl.pipeline.history import commit_iteration, load_history, load_iterations
+from irl.pipeline.freshness import Digests, Log, StageStamp, read_record
+from irl.pipeline.history import commit_iteration, iteration_to_json, load_history, load_iterations
 from irl.pipeline.records import load_expert_features, require
-from irl.pipeline.rundir import RunPaths
+from irl.pipeline.rundir import APPRENTICE_MODEL, RunPaths
 from irl.pipeline.wiring import agent_settings, apprentice_seed, features_of, rollout_runner
 
 #: The first iteration-0 random rollouts, kept to seed the replay buffer of apprentices trained from scratch.
 RANDOM_EPISODES = "random_episodes.npz"
-APPRENTICE = "apprentice.zip"
 
 
 @dataclass
@@ -78,16 +76,15 @@ class MethodRun:
 
     # -- resuming --------------------------------------------------------------------------------
 
-    def resume(self, force: bool) -> list[Iteration]:
+    def resume(self, inputs: Digests, force: bool) -> list[Iteration]:
         """The finished iterations that may be reused: only those computed from identical inputs.
 
         An iteration depends on the learn parameters and on mu_E as much as on its predecessors, so the
-        method folder records the digests of ``params/learn.toml`` and ``expert_features.json``; any
-        difference (or ``--force``) starts the method afresh.
+        method folder records the digests of the stage's inputs (``params/learn.toml`` and
+        ``expert_features.json``); any difference (or ``--force``) starts the method afresh.
         """
         method_dir, record = self.paths.method_dir(self.method), self.paths.method_inputs(self.method)
-        inputs = digests((self.paths.params("learn"), self.paths.expert_features), self.paths.root)
-        if method_dir.exists() and (force or not record.is_file() or _recorded(record) != inputs):
+        if method_dir.exists() and (force or read_record(record) != inputs):
             shutil.rmtree(method_dir)
         method_dir.mkdir(parents=True, exist_ok=True)
         write_json(record, inputs)
@@ -116,7 +113,7 @@ class MethodRun:
             seed,
             Stream.APPRENTICE_TRAIN,
             reward_fn=reward,
-            init_from=None if parent is None else self.paths.iteration_dir(self.method, parent) / APPRENTICE,
+            init_from=None if parent is None else self.paths.apprentice_model(self.method, parent),
             early_stop=self.early_stop(reward),
             replay=self.replayed_episodes() if parent is None else None,
         )
@@ -125,7 +122,7 @@ class MethodRun:
                 f"learn {self.method}: iteration {index}: matched the expert under w after "
                 f"{metrics['timesteps']} env steps"
             )
-        save_model(model, self.staging(index).folder / APPRENTICE)
+        save_model(model, self.staging(index).folder / APPRENTICE_MODEL)
         return {
             **metrics,
             "seed": seed,
@@ -140,7 +137,7 @@ class MethodRun:
         policy: PolicySpec = (
             Random((run.seed, Stream.MU_ROLLOUTS))
             if index == 0
-            else Saved(self.staging(index).folder / APPRENTICE)
+            else Saved(self.staging(index).folder / APPRENTICE_MODEL)
         )
         seeds = episode_seeds(Stream.MU_ROLLOUTS, run.seed, self.config.irl.mu_episodes, salt=index)
         started = time.perf_counter()
@@ -199,8 +196,8 @@ class MethodRun:
 
     # -- the whole stage -------------------------------------------------------------------------
 
-    def run(self, force: bool) -> None:
-        done = self.resume(force)
+    def run(self, inputs: Digests, force: bool) -> None:
+        done = self.resume(inputs, force)
         start = time.perf_counter()
         with self.runner:
             result = run_irl(
@@ -224,20 +221,13 @@ class MethodRun:
         self.log(f"learn {self.method}: {outcome} -> {history_path}")
 
 
-def _recorded(path: Path) -> Any:
-    try:
-        return read_json(path, "method inputs", "learn")
-    except UserError:
-        return None  # a damaged record only means the method starts afresh
-
-
 def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Log) -> None:
     """The IRL loop of ``method``, skipped when its history is up to date, resumed where it can be."""
     require(paths.expert_features, "features")
     stamp = StageStamp(f"learn {method}", config, paths)
     if stamp.skip(force, log):
         return
-    MethodRun(config, paths, method, log).run(force)
+    MethodRun(config, paths, method, log).run(stamp.inputs, force)
     stamp.record()
 
 
@@ -277,15 +267,7 @@ def history_record(
         "mu_expert_stderr": expert["stderr"],
         "noise_floor": noise_floor,
         "iterations": [
-            {
-                "index": it.index,
-                "w": None if it.w is None else it.w.tolist(),
-                "t": it.t,
-                "mu": it.mu.tolist(),
-                "mu_stderr": it.mu_stderr.tolist(),
-                "distance_to_expert": float(np.linalg.norm(mu_expert - it.mu)),
-                "metrics": it.metrics,
-            }
+            {**iteration_to_json(it), "distance_to_expert": float(np.linalg.norm(mu_expert - it.mu))}
             for it in result.iterations
         ],
         "final_t": result.final_t,

@@ -18,6 +18,10 @@ STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
 }
 
 
+#: The file name of an apprentice's SB3 model inside its iteration folder.
+APPRENTICE_MODEL = "apprentice.zip"
+
+
 @dataclass(frozen=True)
 class RunPaths:
     root: Path
@@ -57,6 +61,9 @@ class RunPaths:
 
     def iteration_dir(self, method: str, index: int) -> Path:
         return self.method_dir(method) / f"iter_{index:03d}"
+
+    def apprentice_model(self, method: str, index: int) -> Path:
+        return self.iteration_dir(method, index) / APPRENTICE_MODEL
 
     def method_inputs(self, method: str) -> Path:
         """Digests of the inputs the finished iterations of ``method`` were computed from."""

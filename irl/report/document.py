@@ -27,6 +27,15 @@ COLUMNS = (
 )
 
 
+def html_head(title: str) -> str:
+    """The opening of a self-contained report page, up to and including ``<body>``."""
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}td:first-child{{text-align:left}}
+img{{max-width:100%}}pre{{background:#f4f4f4;padding:1em}}</style></head><body>"""
+
+
 def _fmt(value: float | None, digits: int = 3) -> str:
     return "n/a" if value is None else f"{value:.{digits}f}"
 
@@ -125,11 +134,7 @@ def html_document(rows, summary, figures, config_text, versions, evaluation, out
         f"{base64.b64encode((out / name).read_bytes()).decode()}'>"
         for name, title in figures.items()
     )
-    return f"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>Apprenticeship learning report</title>
-<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto}}table{{border-collapse:collapse}}
-td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}td:first-child{{text-align:left}}
-img{{max-width:100%}}pre{{background:#f4f4f4;padding:1em}}</style></head><body>
+    return f"""{html_head("Apprenticeship learning report")}
 <h1>Apprenticeship learning report</h1>
 <p>True-task evaluation over {evaluation["episodes"]} deterministic episodes per policy on seeds disjoint from
 training; success = end-effector within 5 cm of the goal at the last step. Normalised scores are

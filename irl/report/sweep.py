@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from common.files import write_text
+from irl.report.document import html_head
 from irl.report.figures import new_figure, save_figure
 
 METRICS = {"success_rate": "true success", "normalised_mean_return": "normalised return"}
@@ -66,11 +67,7 @@ def write_sweep_report(summary: dict[str, Any], out: Path) -> None:
     image = base64.b64encode((out / "seeds.png").read_bytes()).decode()
     write_text(
         out / "index.html",
-        f"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>Sweep report</title>
-<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto}}table{{border-collapse:collapse}}
-td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}td:first-child{{text-align:left}}
-img{{max-width:100%}}</style></head><body>
+        f"""{html_head("Sweep report")}
 <h1>Sweep over seeds {esc(", ".join(map(str, summary["seeds"])))}</h1>
 <p>{summary["finished"]} of {len(summary["seeds"])} seeds finished. Per policy, across finished seeds: the
 mean and the interquartile mean (IQM, <code>trim_mean(x, 0.25)</code>), each with a 95% percentile-bootstrap
