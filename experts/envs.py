@@ -118,6 +118,31 @@ def make_base_env(env_id: str) -> gym.Env:
     return env
 
 
+GoalFilter = Callable[[np.ndarray], Any]
+
+#: Draws of a goal before a goal filter is declared impossible to satisfy.
+MAX_GOAL_DRAWS = 1000
+
+
+def restrict_goals(env: gym.Env, goal_ok: GoalFilter) -> None:
+    """Make the task resample its goal until ``goal_ok(goal)`` holds.
+
+    The draws come from the task's own generator, which every reset seeds, so a reset seed still
+    determines the goal.
+    """
+    task = env.unwrapped.task  # type: ignore[attr-defined]
+    sample = task._sample_goal
+
+    def sample_accepted() -> np.ndarray:
+        for _ in range(MAX_GOAL_DRAWS):
+            goal = sample()
+            if bool(goal_ok(goal)):
+                return goal
+        raise UserError(f"no goal out of {MAX_GOAL_DRAWS} draws is allowed by the goal filter; relax it")
+
+    task._sample_goal = sample_accepted
+
+
 def make_env(
     env_id: str,
     *,
@@ -125,9 +150,14 @@ def make_env(
     stream: Stream,
     seed: int,
     reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    goal_ok: GoalFilter | None = None,
 ) -> gym.Env:
-    """A fixed-horizon, reseeding env; with ``reward_fn`` the learner sees only that reward."""
-    env: gym.Env = ReseedEachReset(FixedHorizon(make_base_env(env_id), horizon), stream, seed)
+    """A fixed-horizon, reseeding env; with ``reward_fn`` the learner sees only that reward; with
+    ``goal_ok`` only goals it accepts are drawn."""
+    base = make_base_env(env_id)
+    if goal_ok is not None:
+        restrict_goals(base, goal_ok)
+    env: gym.Env = ReseedEachReset(FixedHorizon(base, horizon), stream, seed)
     if reward_fn is not None:
         env = LearnedReward(env, reward_fn)
     return env

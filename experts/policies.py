@@ -8,6 +8,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from common.files import file_digest
+from features.styles import Style
 
 
 class Policy(Protocol):
@@ -27,6 +28,64 @@ class ScriptedReacher:
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         offset = obs["desired_goal"] - obs["achieved_goal"]
         return np.clip(self.gain * offset / 0.05, -1.0, 1.0).astype(np.float32)
+
+
+class StyledReacher:
+    """The scripted reacher that keeps a style, by waypoints (a proportional step toward each).
+
+    ``above``: hold a height ``above_margin`` + ``BUFFER`` over the goal until within a third of
+    ``above_radius`` of it horizontally, then descend. ``avoid``: while the straight segment to the goal
+    passes within ``BUFFER`` of the zone, head for a waypoint outside the zone between the arm's and the
+    goal's bearings from its centre, pushing outwards while closer than ``BUFFER``.
+    """
+
+    BUFFER = 0.03  # metres of extra clearance: the arm lags its commands by up to a few cm
+    SLOW = 0.5  # half speed (2.5 cm a step) near the zone, where the arm's lag could carry it in
+    DESCENT = 0.3  # the arm overshoots downwards most: descend at 1.5 cm a step
+
+    def __init__(self, style: Style, gain: float = 1.0) -> None:
+        self.style, self.gain = style, gain
+
+    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        achieved, goal = obs["achieved_goal"].astype(np.float64), obs["desired_goal"].astype(np.float64)
+        target, low, high = {"above": self._above, "avoid": self._avoid}[self.style.name](achieved, goal)
+        return np.clip(self.gain * (target - achieved) / 0.05, low, high).astype(np.float32)
+
+    def _above(self, achieved: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        g = self.style.geometry
+        far = np.linalg.norm(achieved[:, :2] - goal[:, :2], axis=-1) > g.above_radius / 3
+        hold = np.column_stack([goal[:, :2], goal[:, 2] + g.above_margin + self.BUFFER])
+        low = np.array([-1.0, -1.0, -self.DESCENT])
+        return np.where(far[:, None], hold, goal), low, np.ones(3)
+
+    def _avoid(self, achieved: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        g = self.style.geometry
+        centre, safe = np.asarray(g.zone_center), g.zone_radius + self.BUFFER
+        blocked = _segment_distance(centre, achieved, goal) < safe
+        n_arm = _unit(achieved - centre)
+        n_goal = _unit(goal - centre)
+        bisector = n_arm + n_goal
+        # Goal straight behind the zone: leave over the top instead of through the middle.
+        degenerate = np.linalg.norm(bisector, axis=-1, keepdims=True) < 0.2
+        bisector = np.where(degenerate, n_arm + np.array([0.0, 0.0, 1.0]), bisector)
+        waypoint = centre + 1.5 * safe * _unit(bisector)
+        clearance = self.style.clearance(achieved)
+        waypoint = waypoint + np.where((clearance < self.BUFFER)[:, None], 0.05 * n_arm, 0.0)
+        # Half speed near the zone, where the arm's lag could carry it in.
+        limit = np.where((blocked | (clearance < 2 * self.BUFFER))[:, None], self.SLOW, 1.0)
+        return np.where(blocked[:, None], waypoint, goal), -limit, limit
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+
+def _segment_distance(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Distance from ``point`` to each segment start -> end, shape (n,)."""
+    direction = end - start
+    length2 = np.maximum((direction**2).sum(-1), 1e-12)
+    s = np.clip(((point - start) * direction).sum(-1) / length2, 0.0, 1.0)
+    return np.linalg.norm(start + s[:, None] * direction - point, axis=-1)
 
 
 class UniformRandom:
@@ -65,9 +124,14 @@ class SB3Policy:
 
 @dataclass(frozen=True)
 class Scripted:
+    """The scripted expert: the plain reacher, or the one that keeps ``style``."""
+
     gain: float = 1.0
+    style: Style = Style("none")
 
     def build(self, chunk: int, like: Any = None) -> Policy:
+        if self.style.active:
+            return StyledReacher(self.style, self.gain)
         return ScriptedReacher(self.gain)
 
 

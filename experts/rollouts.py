@@ -11,7 +11,7 @@ import torch
 
 from common.errors import UserError
 from common.files import write_npz
-from experts.envs import TRUE_REWARD, TRUE_SUCCESS, make_env
+from experts.envs import TRUE_REWARD, TRUE_SUCCESS, GoalFilter, make_env
 from experts.policies import PolicySpec
 from experts.seeding import Stream
 
@@ -100,10 +100,11 @@ def load_episodes(path: Path, fix: str) -> Episodes:
 class _LockstepEnvs:
     """``n_envs`` envs of one process, stepped in lockstep with batched policy inference."""
 
-    def __init__(self, env_id: str, horizon: int, n_envs: int) -> None:
+    def __init__(self, env_id: str, horizon: int, n_envs: int, goal_ok: GoalFilter | None) -> None:
         self.horizon = horizon
         self.envs = [
-            make_env(env_id, horizon=horizon, stream=Stream.EVALUATION, seed=i) for i in range(n_envs)
+            make_env(env_id, horizon=horizon, stream=Stream.EVALUATION, seed=i, goal_ok=goal_ok)
+            for i in range(n_envs)
         ]
 
     def close(self) -> None:
@@ -139,10 +140,10 @@ class _LockstepEnvs:
 _WORKER: _LockstepEnvs | None = None
 
 
-def _start_worker(env_id: str, horizon: int, n_envs: int) -> None:
+def _start_worker(env_id: str, horizon: int, n_envs: int, goal_ok: GoalFilter | None) -> None:
     global _WORKER
     torch.set_num_threads(1)
-    _WORKER = _LockstepEnvs(env_id, horizon, n_envs)
+    _WORKER = _LockstepEnvs(env_id, horizon, n_envs, goal_ok)
 
 
 def _worker_chunk(spec: PolicySpec, seeds: np.ndarray, chunk: int) -> Episodes:
@@ -156,10 +157,14 @@ class RolloutRunner:
     Episodes are cut into chunks of ``n_envs``; each chunk runs in lockstep on ``n_envs`` envs with one
     batched policy call per step. With ``workers > 1`` the chunks are spread over that many processes,
     each with its own envs. Results depend only on the seeds and the policy, not on ``workers``.
+    With ``goal_ok`` (picklable) the envs draw only the goals it accepts.
     """
 
-    def __init__(self, env_id: str, horizon: int, n_envs: int = 8, workers: int = 1) -> None:
+    def __init__(
+        self, env_id: str, horizon: int, n_envs: int = 8, workers: int = 1, goal_ok: GoalFilter | None = None
+    ) -> None:
         self.env_id, self.horizon, self.n_envs, self.workers = env_id, horizon, n_envs, workers
+        self.goal_ok = goal_ok
         self._local: _LockstepEnvs | None = None
         self._pool: ProcessPoolExecutor | None = None
 
@@ -181,7 +186,7 @@ class RolloutRunner:
         chunks = [seeds[i : i + self.n_envs] for i in range(0, len(seeds), self.n_envs)]
         if self.workers <= 1:
             if self._local is None:
-                self._local = _LockstepEnvs(self.env_id, self.horizon, self.n_envs)
+                self._local = _LockstepEnvs(self.env_id, self.horizon, self.n_envs, self.goal_ok)
             parts = [self._local.run_chunk(spec, c, i) for i, c in enumerate(chunks)]
         else:
             if self._pool is None:
@@ -189,7 +194,7 @@ class RolloutRunner:
                     self.workers,
                     mp_context=multiprocessing.get_context("spawn"),
                     initializer=_start_worker,
-                    initargs=(self.env_id, self.horizon, self.n_envs),
+                    initargs=(self.env_id, self.horizon, self.n_envs, self.goal_ok),
                 )
             parts = list(self._pool.map(_worker_chunk, [spec] * len(chunks), chunks, range(len(chunks))))
         return Episodes.concatenate(parts)

@@ -16,6 +16,7 @@ class Stream(IntEnum):
     APPRENTICE_TRAIN = 3
     MU_ROLLOUTS = 4
     EVALUATION = 5
+    TASK_ONLY_TRAIN = 6
 
 
 def stream_rng(stream: Stream, root_seed: int, salt: int = 0) -> np.random.Generator:

@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from common.errors import NumericalError, UserError
 from common.files import atomic_path
-from experts.envs import make_env
+from experts.envs import GoalFilter, make_env
 from experts.rollouts import Episodes
 from experts.seeding import Stream
 
@@ -183,10 +183,17 @@ def training_env(
     stream: Stream,
     seed: int,
     reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    goal_ok: GoalFilter | None = None,
 ) -> DummyVecEnv:
     """One monitored env in a DummyVecEnv: HER calls ``compute_reward`` on env 0 only."""
     return DummyVecEnv(
-        [lambda: Monitor(make_env(env_id, horizon=horizon, stream=stream, seed=seed, reward_fn=reward_fn))]
+        [
+            lambda: Monitor(
+                make_env(
+                    env_id, horizon=horizon, stream=stream, seed=seed, reward_fn=reward_fn, goal_ok=goal_ok
+                )
+            )
+        ]
     )
 
 
@@ -234,6 +241,7 @@ def train(
     init_from: Path | None = None,
     early_stop: EarlyStop | None = None,
     replay: Episodes | None = None,
+    goal_ok: GoalFilter | None = None,
 ) -> tuple[BaseAlgorithm, dict[str, Any]]:
     """Train a model for ``settings.timesteps`` env steps; return it with its training metrics.
 
@@ -246,8 +254,9 @@ def train(
     the metrics report the env steps actually taken.
     With ``replay`` (episodes already collected, e.g. the loop's random rollouts) the buffer starts with
     their transitions under ``reward_fn``; they count towards ``learning_starts``.
+    With ``goal_ok`` the env draws only the goals it accepts (a style's feasible goals).
     """
-    env = training_env(env_id, horizon, stream, seed, reward_fn)
+    env = training_env(env_id, horizon, stream, seed, reward_fn, goal_ok)
     model = build_model(settings, env, seed)
     if init_from is not None:
         start_from_policy(model, init_from)

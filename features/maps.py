@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from features.styles import Style, StyleGeometry
+
 #: panda-gym's Reach success threshold (``task.distance_threshold``), in metres.
 REACH_THRESHOLD = 0.05
 
@@ -83,17 +85,40 @@ def _reach_rbf_axes() -> FeatureMap:
     )
 
 
-FEATURE_MAPS: dict[str, Callable[[], FeatureMap]] = {
-    "reach_rbf": _reach_rbf,
-    "reach_rbf_axes": _reach_rbf_axes,
+def _reach_style(style_name: str) -> Callable[[StyleGeometry], FeatureMap]:
+    """The reach map plus one style feature: the task's sparse reward and the style cost both lie in its
+    span, so the style's true reward r* is realisable."""
+
+    def build(geometry: StyleGeometry) -> FeatureMap:
+        style, task = Style(style_name, geometry), _reach_rbf()
+
+        def phi(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+            parts = (task.fn(achieved_goal, desired_goal), style.feature(achieved_goal, desired_goal))
+            return np.concatenate(parts, axis=-1)
+
+        return FeatureMap(f"reach_{style_name}", (*task.component_names, style.feature_name), phi)
+
+    return build
+
+
+#: Every map by name; style maps take the [style] geometry, the others ignore it.
+FEATURE_MAPS: dict[str, Callable[[StyleGeometry], FeatureMap]] = {
+    "reach_rbf": lambda _geometry: _reach_rbf(),
+    "reach_rbf_axes": lambda _geometry: _reach_rbf_axes(),
+    "reach_above": _reach_style("above"),
+    "reach_avoid": _reach_style("avoid"),
 }
 
+#: The style each style map can express (the one its last component measures).
+MAP_STYLE = {"reach_above": "above", "reach_avoid": "avoid"}
 
-def get_feature_map(name: str) -> FeatureMap:
+
+def get_feature_map(name: str, geometry: StyleGeometry | None = None) -> FeatureMap:
     """Return the registered feature map ``name``; raise :class:`UnknownFeatureMapError` otherwise."""
     try:
-        return FEATURE_MAPS[name]()
+        builder = FEATURE_MAPS[name]
     except KeyError:
         raise UnknownFeatureMapError(
             f"unknown feature map {name!r}; choose one of: {', '.join(sorted(FEATURE_MAPS))}"
         ) from None
+    return builder(StyleGeometry() if geometry is None else geometry)

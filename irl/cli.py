@@ -48,6 +48,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
     helps = {
         "expert": "train (or script) the expert and score it",
+        "task-only": "style runs: train the task-only reference agent on the true task reward",
         "demos": "roll the expert out into demos.npz",
         "features": "compute mu_E into expert_features.json",
         "learn": "run the IRL loop of one method",

@@ -12,6 +12,8 @@ import tomli_w
 
 from common.errors import UserError
 from features import FEATURE_MAPS
+from features.maps import MAP_STYLE
+from features.styles import STYLES, Style, StyleGeometry
 from irl.maths.methods import METHODS
 
 SUPPORTED_ENVS = ("PandaReach-v3", "PandaReachDense-v3")
@@ -93,6 +95,35 @@ class ExpertConfig(AgentConfig):
     gamma: float = _open_unit(0.95, "the expert's own discount for its true-reward training")
     eval_episodes: int = _positive_int(200, "deterministic evaluation episodes")
     scripted_gain: float = _positive(1.0, "gain of the scripted controller, in actions per 5 cm")
+    style: str = _choice(
+        "none",
+        STYLES,
+        "a preference the task reward does not name; the expert optimises task reward - [style] cost x "
+        "the style feature, and goals it could not keep the style for are resampled (see [style])",
+    )
+
+
+@dataclass
+class StyleConfig:
+    """[style]: the geometry of the styles (metres); used only when [expert] style is not "none"."""
+
+    cost: float = _positive(4.0, "style cost per step at full depth, in units of the task's -1 per step")
+    above_margin: float = _positive(0.05, "above: height over the goal kept while far from it")
+    above_radius: float = _positive(0.03, "above: horizontal distance to the goal below which it may descend")
+    above_goal_z_max: float = _positive(0.14, "above: goals higher than this are resampled")
+    zone_center: list[float] = _spec(
+        [0.0, 0.0, 0.15],
+        "3 numbers",
+        lambda v: len(v) == 3,
+        "avoid: centre of the keep-out sphere",
+    )
+    zone_radius: float = _positive(0.05, "avoid: radius of the keep-out sphere")
+    zone_goal_clearance: float = _non_negative(
+        0.04, "a number", "avoid: goals closer than this to the sphere's surface are resampled"
+    )
+
+    def geometry(self) -> StyleGeometry:
+        return StyleGeometry(**{**dataclasses.asdict(self), "zone_center": tuple(self.zone_center)})
 
 
 @dataclass
@@ -173,12 +204,18 @@ class Config:
     run: RunConfig = field(default_factory=RunConfig)
     compute: ComputeConfig = field(default_factory=ComputeConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
+    style: StyleConfig = field(default_factory=StyleConfig)
     demos: DemosConfig = field(default_factory=DemosConfig)
     features: FeaturesConfig = field(default_factory=FeaturesConfig)
     irl: IrlConfig = field(default_factory=IrlConfig)
     apprentice: ApprenticeConfig = field(default_factory=ApprenticeConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
+
+    @property
+    def run_style(self) -> Style:
+        """The expert's style with the run's geometry ("none" keeps every goal)."""
+        return Style(self.expert.style, self.style.geometry())
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return dataclasses.asdict(self)
@@ -239,7 +276,25 @@ def config_from_dict(raw: dict[str, Any], source: str) -> Config:
         if name not in sections:
             raise UserError(f"{source}: unknown section [{name}]; allowed sections: {', '.join(sections)}")
         built[name] = _build_section(name, typing.get_type_hints(Config)[name], value, source)
-    return Config(**built)
+    config = Config(**built)
+    _check_style(config, source)
+    return config
+
+
+def _check_style(config: Config, source: str) -> None:
+    """A style needs a feature map that can express it and a geometry an expert can keep."""
+    style, feature_map = config.expert.style, config.features.map
+    if not config.run_style.active:
+        return
+    if MAP_STYLE.get(feature_map) != style:
+        needed = next(m for m, s in MAP_STYLE.items() if s == style)
+        raise UserError(
+            f"{source}: features.map = {feature_map!r} cannot express expert.style = {style!r}; "
+            f"use features.map = {needed!r}"
+        )
+    problem = config.run_style.feasibility_problem()
+    if problem is not None:
+        raise UserError(f"{source}: {problem}")
 
 
 def load_config(path: Path, overrides: list[str] = ()) -> Config:  # type: ignore[assignment]
@@ -271,9 +326,14 @@ def apply_override(raw: dict[str, Any], override: str) -> None:
 
 
 def section_toml(config: Config, *names: str) -> str:
-    """The TOML text of the named sections, used as a stage's parameter file."""
+    """The TOML text of the named sections (or single keys, ``section.key``): a stage's parameter file."""
     full = config.to_dict()
-    return tomli_w.dumps({name: full[name] for name in names})
+    chosen: dict[str, dict[str, Any]] = {}
+    for name in names:
+        section, _, key = name.partition(".")
+        values = full[section] if not key else {key: full[section][key]}
+        chosen.setdefault(section, {}).update(values)
+    return tomli_w.dumps(chosen)
 
 
 def describe_keys() -> str:

@@ -91,7 +91,11 @@ def seed_parts(methods: Sequence[str]) -> tuple[list[str], list[list[str]], list
     """A seed's pipeline as Ray tasks: the stages before learning; one task per IRL method, which run in
     parallel; then the IRL summary, evaluation and report. Finer tasks than a whole pipeline let the
     cluster's cores stay busy when the seeds do not divide evenly among them."""
-    return ["expert", "demos", "features"], [[f"learn:{m}"] for m in methods], ["learn", "evaluate", "report"]
+    return (
+        ["expert", "task-only", "demos", "features"],
+        [[f"learn:{m}"] for m in methods],
+        ["learn", "evaluate", "report"],
+    )
 
 
 def _is_finished(config_path: Path, run_dir: Path, overrides: list[str]) -> bool:

@@ -11,14 +11,16 @@ from common.files import read_json, write_json, write_npz
 from experts.policies import PolicySpec, Random, Saved
 from experts.rollouts import Episodes, RolloutRunner
 from experts.seeding import Stream, episode_seeds, stream_rng
-from features import FeatureMap, estimate_feature_expectations, get_feature_map
+from features import FeatureMap, estimate_feature_expectations
+from features.styles import Style
 from irl.config import Config
 from irl.maths.stats import normalised, summarise_true_task
+from irl.maths.style import summarise_style
 from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.history import load_history
 from irl.pipeline.records import load_expert_features, require
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import expert_policy, features_of, rollout_runner
+from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, rollout_runner
 
 
 def mixture_episodes(
@@ -38,10 +40,13 @@ def mixture_episodes(
 
 
 class Scoreboard:
-    """True-task scores and end-effector paths of every policy evaluated, by name."""
+    """True-task scores, style metrics (in a style run) and end-effector paths of every policy, by name."""
 
-    def __init__(self, feature_map: FeatureMap, gamma: float, mu_expert: np.ndarray, log: Log) -> None:
+    def __init__(
+        self, feature_map: FeatureMap, gamma: float, mu_expert: np.ndarray, style: Style, log: Log
+    ) -> None:
         self.feature_map, self.gamma, self.mu_expert, self.log = feature_map, gamma, mu_expert, log
+        self.style = style
         self.scores: dict[str, dict[str, Any]] = {}
         self.paths: dict[str, np.ndarray] = {}
 
@@ -55,11 +60,17 @@ class Scoreboard:
             "train_env_steps": int(train_steps),
             **extra,
         }
+        kept = ""
+        if self.style.active:
+            entry["style"] = summarise_style(self.style, episodes.achieved_goal, episodes.desired_goal)
+            kept = f", {self.style.name} violated in {entry['style']['violation_rate']:.1%}"
         self.scores[name] = entry
         # Every episode's path is kept; the report chooses how many to draw ([report] path_episodes).
         self.paths[f"{name}/achieved_goal"] = episodes.achieved_goal.astype(np.float32)
         self.paths[f"{name}/desired_goal"] = episodes.desired_goal[:, 0].astype(np.float32)
-        self.log(f"evaluate: {name}: success {entry['success_rate']:.3f}, return {entry['mean_return']:.2f}")
+        self.log(
+            f"evaluate: {name}: success {entry['success_rate']:.3f}, return {entry['mean_return']:.2f}{kept}"
+        )
 
     def add_normalised_scores(self) -> None:
         expert, random = self.scores["expert"], self.scores["random"]
@@ -114,20 +125,26 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
     methods = list(config.irl.methods)
     for method in methods:
         require(paths.history(method), f"learn --method {method}")
+    if config.run_style.active:
+        require(paths.task_only_model, "task-only")
     stamp = StageStamp("evaluate", config, paths)
     if stamp.skip(force, log):
         return
     start = time.perf_counter()
     run = config.run
     mu_expert = np.asarray(load_expert_features(config, paths)["mu"])
-    feature_map = get_feature_map(config.features.map)
+    feature_map = feature_map_of(config)
     expert_metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
     seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
-    board = Scoreboard(feature_map, config.features.gamma, mu_expert, log)
+    board = Scoreboard(feature_map, config.features.gamma, mu_expert, config.run_style, log)
     with rollout_runner(config) as runner:
         expert_episodes = runner.run(expert_policy(config, paths), seeds)
         board.add("expert", "expert", expert_episodes, expert_metrics.get("timesteps", 0))
         board.add("random", "random", runner.run(Random((run.seed, Stream.EVALUATION)), seeds), 0)
+        if config.run_style.active:
+            task_only = read_json(paths.task_only_metrics, "task-only metrics", "task-only")
+            episodes = runner.run(Saved(paths.task_only_model), seeds)
+            board.add("task-only", "task-only", episodes, task_only.get("timesteps", 0))
         for method in methods:
             _score_method(board, runner, config, paths, method, seeds)
     board.add_normalised_scores()
@@ -139,6 +156,7 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
             "seed": run.seed,
             "mu_expert_demos": mu_expert.tolist(),
             "components": list(feature_map.component_names),
+            "style": config.run_style.name,
             "policies": board.scores,
             "wall_s": round(time.perf_counter() - start, 3),
         },

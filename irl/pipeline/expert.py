@@ -7,37 +7,68 @@ from common.files import write_json
 from experts.policies import PolicySpec, Saved, Scripted
 from experts.seeding import Stream, episode_seeds
 from experts.training import save_model, train
+from features import LinearReward
 from irl.config import Config
 from irl.maths.stats import summarise_true_task
+from irl.maths.style import summarise_style
 from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import agent_settings, rollout_runner
+from irl.pipeline.wiring import agent_settings, feature_map_of, goal_filter, rollout_runner
+
+
+def true_reward(config: Config) -> LinearReward | None:
+    """The style expert's reward r* = w* . phi + c (None without a style: the env's own reward)."""
+    style = config.run_style
+    if not style.active:
+        return None
+    feature_map = feature_map_of(config)
+    w_star, c = style.true_weights(feature_map.dim - 1)
+    return LinearReward(feature_map, w_star, -c)
 
 
 def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
-    """Train (or script) the expert and score it on [expert].eval_episodes deterministic episodes."""
-    cfg, run = config.expert, config.run
+    """Train (or script) the expert and score it on [expert].eval_episodes deterministic episodes.
+
+    With a style, a trained expert learns r* (HER relabels with r* too), and w* is stored with it.
+    """
+    cfg, run, style = config.expert, config.run, config.run_style
     stamp = StageStamp("expert", config, paths)
     if stamp.skip(force, log):
         return
     start = time.perf_counter()
     policy: PolicySpec
     train_metrics: dict[str, Any]
+    reward = true_reward(config)
     if cfg.algo == "scripted":
-        policy, train_metrics = Scripted(cfg.scripted_gain), {"algo": "scripted", "timesteps": 0}
+        policy, train_metrics = Scripted(cfg.scripted_gain, style), {"algo": "scripted", "timesteps": 0}
         paths.expert_model.unlink(missing_ok=True)
     else:
-        log(f"expert: training {cfg.algo.upper()} + HER for {cfg.timesteps} env steps")
+        on = "the task reward" if reward is None else f"task reward + {style.name} style cost"
+        log(f"expert: training {cfg.algo.upper()} + HER on {on} for {cfg.timesteps} env steps")
         model, train_metrics = train(
-            agent_settings(cfg, cfg.gamma), run.env_id, run.horizon, run.seed, Stream.EXPERT_TRAIN
+            agent_settings(cfg, cfg.gamma),
+            run.env_id,
+            run.horizon,
+            run.seed,
+            Stream.EXPERT_TRAIN,
+            reward_fn=reward,
+            goal_ok=goal_filter(config),
         )
         save_model(model, paths.expert_model)
         policy = Saved(paths.expert_model)
     with rollout_runner(config) as runner:
         episodes = runner.run(policy, episode_seeds(Stream.EXPERT_EVAL, run.seed, cfg.eval_episodes))
     summary = summarise_true_task(episodes.final_success, episodes.returns)
+    style_entry: dict[str, Any] = {}
+    if reward is not None:
+        style_entry = {
+            "style": summarise_style(style, episodes.achieved_goal, episodes.desired_goal),
+            "w_star": reward.w.tolist(),
+            "c_star": -reward.offset,
+        }
     metrics = {
         **train_metrics,
+        **style_entry,
         "wall_s": round(time.perf_counter() - start, 3),
         **{k: v for k, v in summary.items() if k != "episodes"},
         "eval_episodes": summary["episodes"],
@@ -47,8 +78,12 @@ def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     }
     write_json(paths.expert_metrics, metrics)
     stamp.record()
+    kept = (
+        "" if not style_entry else f", {style.name} violated in {style_entry['style']['violation_rate']:.1%}"
+    )
     log(
         f"expert: {metrics['algo']} success {metrics['success_rate']:.3f} "
         f"(95% CI {summary['success_ci95'][0]:.3f}-{summary['success_ci95'][1]:.3f}) over "
-        f"{summary['episodes']} episodes, mean return {metrics['mean_return']:.2f}, {metrics['wall_s']:.0f} s"
+        f"{summary['episodes']} episodes, mean return {metrics['mean_return']:.2f}{kept}, "
+        f"{metrics['wall_s']:.0f} s"
     )

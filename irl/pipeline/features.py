@@ -4,12 +4,12 @@ import numpy as np
 
 from common.files import write_json
 from experts.demos import load_demos
-from features import estimate_feature_expectations, get_feature_map
+from features import estimate_feature_expectations
 from irl.config import Config
 from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.records import require
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import features_of
+from irl.pipeline.wiring import feature_map_of, features_of
 
 
 def run_features(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
@@ -18,7 +18,7 @@ def run_features(config: Config, paths: RunPaths, force: bool, log: Log) -> None
     stamp = StageStamp("features", config, paths)
     if stamp.skip(force, log):
         return
-    feature_map = get_feature_map(config.features.map)
+    feature_map = feature_map_of(config)
     episodes = load_demos(paths.demos, env_id=config.run.env_id, horizon=config.run.horizon)
     estimate = estimate_feature_expectations(features_of(episodes, feature_map), config.features.gamma)
     write_json(

@@ -9,7 +9,7 @@ in one step, so a folder that exists is complete.
 import dataclasses
 import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -29,16 +29,24 @@ from experts.policies import PolicySpec, Random, Saved
 from experts.rollouts import Episodes, load_episodes
 from experts.seeding import Stream, episode_seeds
 from experts.training import EarlyStop, save_model, train
-from features import LinearReward, estimate_feature_expectations, get_feature_map
+from features import LinearReward, estimate_feature_expectations
 from irl.config import Config
 from irl.maths.loop import Iteration, LoopResult, run_irl
 from irl.maths.methods import Method
 from irl.maths.mixture import mixture_weights
+from irl.maths.style import cosine_similarity, epic_distance, reference_states
 from irl.pipeline.freshness import Digests, Log, StageStamp, read_record
 from irl.pipeline.history import commit_iteration, iteration_to_json, load_history, load_iterations
 from irl.pipeline.records import load_expert_features, require
 from irl.pipeline.rundir import APPRENTICE_MODEL, RunPaths
-from irl.pipeline.wiring import agent_settings, apprentice_seed, features_of, rollout_runner
+from irl.pipeline.wiring import (
+    agent_settings,
+    apprentice_seed,
+    feature_map_of,
+    features_of,
+    goal_filter,
+    rollout_runner,
+)
 
 #: The first iteration-0 random rollouts, kept to seed the replay buffer of apprentices trained from scratch.
 RANDOM_EPISODES = "random_episodes.npz"
@@ -61,7 +69,7 @@ class MethodRun:
         self.method = cast(Method, method)  # a name [irl] methods was checked against
         self.expert = load_expert_features(config, paths)
         self.mu_expert = np.asarray(self.expert["mu"], dtype=np.float64)
-        self.feature_map = get_feature_map(config.features.map)
+        self.feature_map = feature_map_of(config)
         self.reuse = min(config.apprentice.reuse_episodes, config.irl.mu_episodes)
         if self.reuse * config.run.horizon > config.apprentice.buffer_size:
             raise UserError(
@@ -116,6 +124,7 @@ class MethodRun:
             init_from=None if parent is None else self.paths.apprentice_model(self.method, parent),
             early_stop=self.early_stop(reward),
             replay=self.replayed_episodes() if parent is None else None,
+            goal_ok=goal_filter(self.config),
         )
         if metrics["stopped_early"]:
             self.log(
@@ -251,6 +260,7 @@ def history_record(
     policy, so its distance to mu_E can exceed the final t.
     """
     mu_expert = np.asarray(expert["mu"])
+    compare = reward_comparison(config)
     apprentices = [it for it in result.iterations if it.index >= 1]
     candidates = apprentices or list(result.iterations)
     lam = mixture_weights(mu_expert, np.stack([it.mu for it in candidates]))
@@ -267,7 +277,11 @@ def history_record(
         "mu_expert_stderr": expert["stderr"],
         "noise_floor": noise_floor,
         "iterations": [
-            {**iteration_to_json(it), "distance_to_expert": float(np.linalg.norm(mu_expert - it.mu))}
+            {
+                **iteration_to_json(it),
+                "distance_to_expert": float(np.linalg.norm(mu_expert - it.mu)),
+                **({} if compare is None or it.w is None else {"reward_vs_true": compare(it.w)}),
+            }
             for it in result.iterations
         ],
         "final_t": result.final_t,
@@ -286,6 +300,21 @@ def history_record(
         "apprentice_env_steps": int(sum(it.metrics.get("timesteps", 0) for it in apprentices)),
         "wall_s": round(wall, 3),
     }
+
+
+def reward_comparison(config: Config) -> Callable[[np.ndarray], dict[str, float]] | None:
+    """In a style run (w* known): w against w*, by cosine and by EPIC over :func:`reference_states`."""
+    style = config.run_style
+    if not style.active:
+        return None
+    feature_map = feature_map_of(config)
+    w_star, _ = style.true_weights(feature_map.dim - 1)
+    phi = feature_map(*reference_states(style))
+
+    def compare(w: np.ndarray) -> dict[str, float]:
+        return {"cosine": cosine_similarity(w, w_star), "epic": epic_distance(w, w_star, phi)}
+
+    return compare
 
 
 def write_irl_summary(config: Config, paths: RunPaths) -> None:

@@ -7,9 +7,9 @@ import numpy as np
 
 from common.errors import UserError
 from common.files import read_json
-from features import get_feature_map
 from irl.config import Config
 from irl.pipeline.rundir import RunPaths
+from irl.pipeline.wiring import feature_map_of
 
 
 def require(path: Path, stage: str) -> None:
@@ -32,7 +32,7 @@ def load_expert_features(config: Config, paths: RunPaths) -> dict[str, Any]:
             raise UserError(
                 f"{paths.expert_features} has {key} = {data.get(key)!r} but the config says {value!r}; {fix}"
             )
-    k = get_feature_map(config.features.map).dim
+    k = feature_map_of(config).dim
     for key in ("mu", "stderr"):
         values = np.asarray(data.get(key, []), dtype=np.float64)
         if values.shape != (k,) or not np.all(np.isfinite(values)):

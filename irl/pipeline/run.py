@@ -10,6 +10,7 @@ from irl.pipeline.rundir import RunPaths
 #: Each stage's module and function, in pipeline order.
 STAGES: dict[str, tuple[str, str]] = {
     "expert": ("irl.pipeline.expert", "run_expert"),
+    "task-only": ("irl.pipeline.task_only", "run_task_only"),
     "demos": ("irl.pipeline.demos", "run_demos"),
     "features": ("irl.pipeline.features", "run_features"),
     "learn": ("irl.pipeline.learn", "run_learn_stage"),

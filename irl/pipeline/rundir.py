@@ -9,11 +9,12 @@ from irl.config import Config, load_config, section_toml
 
 #: config sections each stage reads; a change in one of them makes the stage (and what follows) stale.
 STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
-    "expert": ("run", "expert"),
-    "demos": ("run", "demos"),
-    "features": ("run", "features"),
-    "learn": ("run", "features", "irl", "apprentice"),
-    "evaluate": ("run", "evaluate"),
+    "expert": ("run", "expert", "style"),
+    "task-only": ("run", "expert.style", "style", "features", "apprentice"),
+    "demos": ("run", "expert.style", "style", "demos"),
+    "features": ("run", "expert.style", "style", "features"),
+    "learn": ("run", "expert.style", "style", "features", "irl", "apprentice"),
+    "evaluate": ("run", "expert.style", "style", "evaluate"),
     "report": ("report",),
 }
 
@@ -44,6 +45,14 @@ class RunPaths:
     @property
     def expert_metrics(self) -> Path:
         return self.root / "expert" / "metrics.json"
+
+    @property
+    def task_only_model(self) -> Path:
+        return self.root / "task_only" / "model.zip"
+
+    @property
+    def task_only_metrics(self) -> Path:
+        return self.root / "task_only" / "metrics.json"
 
     @property
     def demos(self) -> Path:

@@ -3,10 +3,11 @@
 import numpy as np
 
 from common.files import read_json
+from experts.envs import GoalFilter
 from experts.policies import PolicySpec, Saved, Scripted
 from experts.rollouts import Episodes, RolloutRunner
 from experts.training import AgentSettings
-from features import FeatureMap
+from features import FeatureMap, get_feature_map
 from irl.config import AgentConfig, Config
 from irl.pipeline.rundir import RunPaths
 
@@ -29,15 +30,28 @@ def agent_settings(section: AgentConfig, gamma: float) -> AgentSettings:
     )
 
 
+def feature_map_of(config: Config) -> FeatureMap:
+    """phi of the run: [features] map with the [style] geometry."""
+    return get_feature_map(config.features.map, config.style.geometry())
+
+
+def goal_filter(config: Config) -> GoalFilter | None:
+    """The goals every env of the run may draw: those its style can be kept for (all without one)."""
+    style = config.run_style
+    return style.goal_ok if style.active else None
+
+
 def rollout_runner(config: Config) -> RolloutRunner:
-    return RolloutRunner(config.run.env_id, config.run.horizon, workers=config.compute.workers)
+    return RolloutRunner(
+        config.run.env_id, config.run.horizon, workers=config.compute.workers, goal_ok=goal_filter(config)
+    )
 
 
 def expert_policy(config: Config, paths: RunPaths) -> PolicySpec:
-    """The expert as a policy spec: the scripted controller or the trained SB3 model."""
+    """The expert as a policy spec: the scripted controller (with the run's style) or the SB3 model."""
     metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
     if metrics.get("algo") == "scripted":
-        return Scripted(config.expert.scripted_gain)
+        return Scripted(config.expert.scripted_gain, config.run_style)
     return Saved(paths.expert_model)
 
 

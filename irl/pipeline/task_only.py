@@ -1,0 +1,36 @@
+"""The task-only stage: in a style run, an agent trained by the apprentices' learner on the true sparse
+task reward alone, so the report can show that the style is not what reaching does by itself."""
+
+import time
+
+from common.files import write_json
+from experts.seeding import Stream
+from experts.training import save_model, train
+from irl.config import Config
+from irl.pipeline.freshness import Log, StageStamp
+from irl.pipeline.rundir import RunPaths
+from irl.pipeline.wiring import agent_settings, goal_filter
+
+
+def run_task_only(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+    """Train TD3/DDPG + HER with the [apprentice] settings (its from-scratch budget, no early stop) on
+    the env's own reward, on the run's goals. Without a style the expert is that agent: nothing to do."""
+    if not config.run_style.active:
+        log("task-only: no style, so the expert itself is the task-only agent; nothing to train")
+        return
+    stamp = StageStamp("task-only", config, paths)
+    if stamp.skip(force, log):
+        return
+    run, settings = config.run, agent_settings(config.apprentice, config.features.gamma)
+    log(f"task-only: training {settings.algo.upper()} + HER on the task reward ({settings.timesteps} steps)")
+    start = time.perf_counter()
+    model, metrics = train(
+        settings, run.env_id, run.horizon, run.seed, Stream.TASK_ONLY_TRAIN, goal_ok=goal_filter(config)
+    )
+    save_model(model, paths.task_only_model)
+    write_json(
+        paths.task_only_metrics,
+        {**metrics, "seed": run.seed, "wall_s": round(time.perf_counter() - start, 3)},
+    )
+    stamp.record()
+    log(f"task-only: trained in {metrics['train_wall_s']:.0f} s -> {paths.task_only_model}")
