@@ -40,8 +40,8 @@ class StyledReacher:
     """
 
     BUFFER = 0.03  # metres of extra clearance: the arm lags its commands by up to a few cm
-    SLOW = 0.5  # half speed (2.5 cm a step) near the zone, where the arm's lag could carry it in
-    DESCENT = 0.3  # the arm overshoots downwards most: descend at 1.5 cm a step
+    SLOW = 0.7  # half speed (2.5 cm a step) near the zone, where the arm's lag could carry it in
+    DESCENT = 0.4  # the arm overshoots downwards most: descend at 2 cm a step
 
     def __init__(self, style: Style, gain: float = 1.0) -> None:
         self.style, self.gain = style, gain

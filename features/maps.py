@@ -86,17 +86,24 @@ def _reach_rbf_axes() -> FeatureMap:
 
 
 def _reach_style(style_name: str) -> Callable[[StyleGeometry], FeatureMap]:
-    """The reach map plus one style feature: the task's sparse reward and the style cost both lie in its
-    span, so the style's true reward r* is realisable."""
+    """The success indicator plus one style feature: the task's sparse reward and the style cost both lie
+    in its span, so the style's true reward r* is realisable.
+
+    No distance RBFs: a style expert is slower than a plain reacher (a detour, a late descent), and with
+    RBFs the max-margin step separates it from a plain reacher by "near the goal but not at it", a w
+    whose apprentices stop reaching. With only success and the style, the margin has to come from the
+    style (measured in docs/results.md).
+    """
 
     def build(geometry: StyleGeometry) -> FeatureMap:
-        style, task = Style(style_name, geometry), _reach_rbf()
+        style = Style(style_name, geometry)
 
         def phi(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
-            parts = (task.fn(achieved_goal, desired_goal), style.feature(achieved_goal, desired_goal))
-            return np.concatenate(parts, axis=-1)
+            distance = np.linalg.norm(achieved_goal - desired_goal, axis=-1, keepdims=True)
+            success = (distance < REACH_THRESHOLD).astype(np.float64)
+            return np.concatenate([success, style.feature(achieved_goal, desired_goal)], axis=-1)
 
-        return FeatureMap(f"reach_{style_name}", (*task.component_names, style.feature_name), phi)
+        return FeatureMap(f"reach_{style_name}", ("success", style.feature_name), phi)
 
     return build
 

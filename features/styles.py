@@ -27,7 +27,7 @@ EE_START = np.array([0.0384, 0.0, 0.1974])
 #: panda-gym Reach's goal box.
 GOAL_LOW, GOAL_HIGH = np.array([-0.15, -0.15, 0.0]), np.array([0.15, 0.15, 0.3])
 #: Depth over which a style feature ramps from 0 (rule just kept) to 1.
-FEATURE_DEPTH = 0.05
+FEATURE_DEPTH = 0.02
 
 STYLES = ("none", "above", "avoid")
 

@@ -118,3 +118,11 @@ def test_a_report_edit_redraws_from_every_evaluated_path_without_reevaluating(sm
     markdown = (smoke_run / "report/report.md").read_text()
     assert "path_episodes = 3" in markdown
     assert "random pi^(0) included" in markdown and "apprentices pi^(1..n) only" in markdown
+
+
+def test_a_run_without_a_style_has_no_style_columns_or_task_only_agent(smoke_run):
+    evaluation = json.loads((smoke_run / "evaluation.json").read_text())
+    assert evaluation["style"] == "none" and "task-only" not in evaluation["policies"]
+    assert not any("style" in entry for entry in evaluation["policies"].values())
+    assert "violation" not in (smoke_run / "report" / "report.md").read_text()
+    assert not (smoke_run / "task_only").exists()

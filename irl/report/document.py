@@ -40,17 +40,37 @@ def _fmt(value: float | None, digits: int = 3) -> str:
     return "n/a" if value is None else f"{value:.{digits}f}"
 
 
+def columns(evaluation: dict[str, Any]) -> tuple[str, ...]:
+    """The table's columns: the style's only in a style run."""
+    style = evaluation.get("style", "none")
+    if style == "none":
+        return COLUMNS
+    extra = ("violation (95% CI)", "violating steps") + (("min clearance (m)",) if style == "avoid" else ())
+    return COLUMNS[:3] + extra + COLUMNS[3:]
+
+
 def table_rows(evaluation: dict[str, Any]) -> list[list[str]]:
     """One row of formatted cells per policy, in the order expert, random, apprentices, mixtures."""
     rows = []
     for name, entry in evaluation["policies"].items():
         lo, hi = entry["success_ci95"]
         rlo, rhi = entry["return_ci95"]
+        style = []
+        if "style" in entry:
+            kept = entry["style"]
+            vlo, vhi = kept["violation_ci95"]
+            style = [
+                f"{kept['violation_rate']:.3f} ({vlo:.3f}-{vhi:.3f})",
+                f"{kept['mean_violating_steps']:.2f}",
+            ]
+            if "min_clearance" in kept:
+                style.append(f"{kept['min_clearance']:.3f}")
         rows.append(
             [
                 name,
                 f"{entry['success_rate']:.3f} ({lo:.3f}-{hi:.3f})",
                 f"{entry['mean_return']:.2f} ({rlo:.2f} to {rhi:.2f})",
+                *style,
                 _fmt(entry["normalised_success_rate"]),
                 _fmt(entry["normalised_mean_return"]),
                 f"{entry['mu_distance']:.4f}",
@@ -60,9 +80,33 @@ def table_rows(evaluation: dict[str, Any]) -> list[list[str]]:
     return rows
 
 
-def markdown_table(rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+def markdown_table(rows: list[list[str]], header: tuple[str, ...] = COLUMNS) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def style_finding(evaluation: dict[str, Any], methods: list[str]) -> str | None:
+    """One sentence with the numbers of a style run: task-only agent, expert, each method's mixture."""
+    style = evaluation.get("style", "none")
+    if style == "none":
+        return None
+    policies = evaluation["policies"]
+    broken = "enters the zone" if style == "avoid" else "breaks the top-down approach"
+
+    def rate(name: str) -> str:
+        kept = policies[name]["style"]
+        lo, hi = kept["violation_ci95"]
+        return f"{100 * kept['violation_rate']:.0f}% (95% CI {100 * lo:.0f}-{100 * hi:.0f}%)"
+
+    mixtures = ", ".join(
+        f"the {m} mixture in {rate(f'{m}/mixture')} with success "
+        f"{policies[f'{m}/mixture']['success_rate']:.2f}"
+        for m in methods
+    )
+    return (
+        f"The task-only agent {broken} in {rate('task-only')} of episodes "
+        f"(success {policies['task-only']['success_rate']:.2f}), the expert in {rate('expert')}, {mixtures}."
+    )
 
 
 def versions() -> dict[str, str]:
@@ -95,23 +139,32 @@ def summary_lines(histories: dict[str, dict]) -> list[str]:
             if h["final_t_below_noise_floor"]
             else ""
         )
+        last = next(
+            (it["reward_vs_true"] for it in reversed(h["iterations"]) if "reward_vs_true" in it), None
+        )
+        versus = (
+            ""
+            if last is None
+            else f"; the last w against the true w*: cosine {last['cosine']:.3f}, EPIC {last['epic']:.3f}"
+        )
         lines.append(
             f"{method}: stopped by {h['stop_reason']} after {len(h['iterations']) - 1} apprentice(s), "
             f"final t = {h['final_t']:.4f} over pi^(0..n){noise}; mixture of apprentices "
             f"lambda = [{lam}], ||mu_E - mu_mix|| = "
             f"{mix['distance_to_expert']:.4f} ({100 * mix['relative_distance']:.1f}% of ||mu_E||); "
-            f"{h['apprentice_env_steps']} apprentice env steps, {h['wall_s']:.0f} s"
+            f"{h['apprentice_env_steps']} apprentice env steps, {h['wall_s']:.0f} s{versus}"
         )
     return lines
 
 
-def markdown_document(rows, summary, figures, config_text, versions, evaluation) -> str:  # noqa: ANN001
+def markdown_document(rows, summary, figures, config_text, versions, evaluation, finding=None) -> str:  # noqa: ANN001
     parts = [
         "# Apprenticeship learning report",
+        *([finding] if finding else []),
         f"True-task evaluation over {evaluation['episodes']} deterministic episodes per policy on seeds "
         "disjoint from training; success = end-effector within 5 cm of the goal at the last step. "
         "Normalised scores are (score - random) / (expert - random).",
-        markdown_table(rows),
+        markdown_table(rows, columns(evaluation)),
         "## IRL runs",
         BOUNDS_NOTE,
         *[f"- {line}" for line in summary],
@@ -125,9 +178,10 @@ def markdown_document(rows, summary, figures, config_text, versions, evaluation)
     return "\n\n".join(parts) + "\n"
 
 
-def html_document(rows, summary, figures, config_text, versions, evaluation, out: Path) -> str:  # noqa: ANN001
+def html_document(rows, summary, figures, config_text, versions, evaluation, out: Path, finding=None) -> str:  # noqa: ANN001
     esc = html.escape
-    head = "".join(f"<th>{esc(c)}</th>" for c in COLUMNS)
+    head = "".join(f"<th>{esc(c)}</th>" for c in columns(evaluation))
+    lead = f"<p><b>{esc(finding)}</b></p>" if finding else ""
     body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rows)
     images = "".join(
         f"<h3>{esc(title)}</h3><img alt='{esc(title)}' src='data:image/png;base64,"
@@ -135,7 +189,7 @@ def html_document(rows, summary, figures, config_text, versions, evaluation, out
         for name, title in figures.items()
     )
     return f"""{html_head("Apprenticeship learning report")}
-<h1>Apprenticeship learning report</h1>
+<h1>Apprenticeship learning report</h1>{lead}
 <p>True-task evaluation over {evaluation["episodes"]} deterministic episodes per policy on seeds disjoint from
 training; success = end-effector within 5 cm of the goal at the last step. Normalised scores are
 (score - random) / (expert - random).</p>

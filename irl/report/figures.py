@@ -9,6 +9,7 @@ from matplotlib.patches import Circle
 from matplotlib.ticker import MaxNLocator
 
 from common.files import atomic_path
+from features.styles import Style
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (6, 4), **kwargs: Any) -> Any:
@@ -64,6 +65,64 @@ def plot_distance_and_success(histories: dict[str, dict], evaluation: dict, path
     save_figure(fig, path)
 
 
+def plot_style_per_iteration(histories: dict[str, dict], evaluation: dict, path: Path) -> None:
+    """Per iteration, each apprentice's style violation rate (with its CI) and true success."""
+    fig, (left, right) = new_figure(1, 2, figsize=(11, 4))
+    policies = evaluation["policies"]
+    for method, h in histories.items():
+        indices = [it["index"] for it in h["iterations"][1:]]
+        kept = [policies[f"{method}/apprentice_{i}"]["style"] for i in indices]
+        rates = np.array([k["violation_rate"] for k in kept])
+        bounds = np.array([k["violation_ci95"] for k in kept]).reshape(-1, 2)
+        left.errorbar(
+            indices,
+            rates,
+            yerr=np.clip([rates - bounds[:, 0], bounds[:, 1] - rates], 0.0, None),  # rounding can dip below 0
+            marker="o",
+            capsize=3,
+            label=method,
+        )
+        success = [policies[f"{method}/apprentice_{i}"]["success_rate"] for i in indices]
+        right.plot(indices, success, marker="o", label=method)
+    for name, colour in (("task-only", "red"), ("expert", "green")):
+        left.axhline(policies[name]["style"]["violation_rate"], color=colour, ls="--", label=name)
+        right.axhline(policies[name]["success_rate"], color=colour, ls="--", label=name)
+    left.set(
+        xlabel="iteration i",
+        ylabel="violation rate",
+        ylim=(-0.05, 1.05),
+        title="Style violations of each apprentice",
+    )
+    right.set(
+        xlabel="iteration i",
+        ylabel="true success rate",
+        ylim=(-0.05, 1.05),
+        title="True success of each apprentice",
+    )
+    for ax in (left, right):
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.legend(fontsize="small")
+    save_figure(fig, path)
+
+
+def plot_reward_vs_true(histories: dict[str, dict], path: Path) -> None:
+    """Per iteration, the learned w against the true w*: cosine similarity and EPIC distance."""
+    fig, (left, right) = new_figure(1, 2, figsize=(11, 4))
+    for method, h in histories.items():
+        its = [it for it in h["iterations"] if "reward_vs_true" in it]
+        xs = [it["index"] for it in its]
+        left.plot(xs, [it["reward_vs_true"]["cosine"] for it in its], marker="o", label=method)
+        right.plot(xs, [it["reward_vs_true"]["epic"] for it in its], marker="o", label=method)
+    left.set(xlabel="iteration i", ylabel="cos(w, w*)", ylim=(-1.05, 1.05), title="Cosine of w^(i) and w*")
+    right.set(
+        xlabel="iteration i", ylabel="EPIC distance", ylim=(-0.02, 1.0), title="EPIC(w^(i) . phi, w* . phi)"
+    )
+    for ax in (left, right):
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.legend(fontsize="small")
+    save_figure(fig, path)
+
+
 def plot_weights(histories: dict[str, dict], path: Path) -> None:
     fig, axes = new_figure(1, len(histories), figsize=(6 * len(histories), 4), squeeze=False)
     for ax, (method, h) in zip(axes[0], histories.items(), strict=True):
@@ -103,8 +162,32 @@ def chosen_policies(histories: dict[str, dict]) -> list[str]:
     return names
 
 
-def plot_paths(paths_file: Path, names: list[str], episodes: int, threshold: float, path: Path) -> None:
-    """The first ``episodes`` evaluation paths of each policy in ``names``: top and side views."""
+def _draw_style(ax: Any, style: Style, goal: np.ndarray, axes: tuple[int, int], colour: Any) -> None:
+    """The zone (its cross-section through the centre) or, in the side view, the approach cone's floor."""
+    g = style.geometry
+    a, b = axes
+    if style.name == "avoid":
+        centre = (g.zone_center[a], g.zone_center[b])
+        ax.add_patch(Circle(centre, g.zone_radius, color="red", alpha=0.12, lw=0))
+        ax.add_patch(Circle(centre, g.zone_radius, fill=False, color="red", lw=1))
+    elif style.name == "above" and b == 2:
+        floor, x = goal[2] + g.above_margin, goal[a]
+        for side in (-1, 1):
+            edge = x + side * g.above_radius
+            ax.plot([edge, edge + side * 0.12], [floor, floor], color=colour, ls="--", lw=1)
+            ax.plot([edge, edge], [goal[2], floor], color=colour, ls=":", lw=1)
+
+
+def plot_paths(
+    paths_file: Path,
+    names: list[str],
+    episodes: int,
+    threshold: float,
+    path: Path,
+    style: Style | None = None,
+) -> None:
+    """The first ``episodes`` evaluation paths of each policy in ``names``: top and side views, with the
+    style's zone, or its approach floor (dashed: stay above it while farther than the radius, dotted)."""
     with np.load(paths_file) as data:
         arrays = {k: data[k][:episodes] for k in data.files}
     fig, axes = new_figure(2, len(names), figsize=(4 * len(names), 8.5), squeeze=False)
@@ -117,9 +200,15 @@ def plot_paths(paths_file: Path, names: list[str], episodes: int, threshold: flo
                 ax.plot(*achieved[e, 0, [a, b]], "o", color=line.get_color(), mfc="none")
                 ax.plot(*goals[e, [a, b]], "*", color=line.get_color(), ms=14, mec="black")
                 ax.add_patch(Circle(goals[e, [a, b]], threshold, color=line.get_color(), alpha=0.15))
+                if style is not None and style.active:
+                    _draw_style(ax, style, goals[e], (a, b), line.get_color())
             ax.set(
                 title=f"{name}\n{label}", xlabel="xyz"[a] + " (m)", ylabel="xyz"[b] + " (m)", aspect="equal"
             )
-    fig.suptitle("End-effector paths (o start, * goal, disc = 5 cm success radius)")
+    drawn = {
+        "avoid": "; red = keep-out zone",
+        "above": "; dashed = floor of the top-down approach",
+    }.get(style.name if style is not None else "none", "")
+    fig.suptitle(f"End-effector paths (o start, * goal, disc = 5 cm success radius{drawn})")
     fig.tight_layout()
     save_figure(fig, path)

@@ -7,13 +7,22 @@ from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.history import load_history
 from irl.pipeline.records import load_evaluation, require
 from irl.pipeline.rundir import RunPaths
-from irl.report.document import html_document, markdown_document, summary_lines, table_rows, versions
+from irl.report.document import (
+    html_document,
+    markdown_document,
+    style_finding,
+    summary_lines,
+    table_rows,
+    versions,
+)
 from irl.report.figures import (
     chosen_policies,
     plot_distance_and_success,
     plot_margins,
     plot_mu_components,
     plot_paths,
+    plot_reward_vs_true,
+    plot_style_per_iteration,
     plot_weights,
 )
 
@@ -38,26 +47,34 @@ def run_report(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
         "mu_components.png": "mu_E against each method's mixture, per feature component",
         "paths.png": "End-effector paths of the expert and the chosen apprentices",
     }
+    style = config.run_style
+    if style.active:
+        figures["style.png"] = f"Style ({style.name}) violations and true success of each apprentice"
+        figures["reward_vs_true.png"] = "The learned reward against the true one (w*): cosine and EPIC"
+        plot_style_per_iteration(histories, evaluation, out / "style.png")
+        plot_reward_vs_true(histories, out / "reward_vs_true.png")
     plot_margins(histories, out / "margins.png")
     plot_distance_and_success(histories, evaluation, out / "distance_success.png")
     plot_weights(histories, out / "weights.png")
     plot_mu_components(histories, evaluation, out / "mu_components.png")
+    shown = chosen_policies(histories)
+    if style.active:
+        shown.insert(1, "task-only")
     plot_paths(
-        paths.evaluation_paths,
-        chosen_policies(histories),
-        config.report.path_episodes,
-        REACH_THRESHOLD,
-        out / "paths.png",
+        paths.evaluation_paths, shown, config.report.path_episodes, REACH_THRESHOLD, out / "paths.png", style
     )
     rows = table_rows(evaluation)
     summary = summary_lines(histories)
+    finding = style_finding(evaluation, methods)
     config_text = paths.config.read_text(encoding="utf-8")
     libraries = versions()
     write_text(
-        out / "report.md", markdown_document(rows, summary, figures, config_text, libraries, evaluation)
+        out / "report.md",
+        markdown_document(rows, summary, figures, config_text, libraries, evaluation, finding),
     )
     write_text(
-        out / "index.html", html_document(rows, summary, figures, config_text, libraries, evaluation, out)
+        out / "index.html",
+        html_document(rows, summary, figures, config_text, libraries, evaluation, out, finding),
     )
     stamp.record()
     log(f"report: {out / 'index.html'}")
