@@ -16,15 +16,16 @@ IRL := $(VENV)/bin/irl
 INSTALLED := $(VENV)/.installed
 
 P := $(RUN)/params
-PARAMS := $(P)/expert.toml $(P)/demos.toml $(P)/features.toml $(P)/learn.toml $(P)/evaluate.toml $(P)/report.toml
+PARAMS := $(P)/expert.toml $(P)/task-only.toml $(P)/demos.toml $(P)/features.toml $(P)/learn.toml $(P)/evaluate.toml $(P)/report.toml
 EXPERT := $(RUN)/expert/metrics.json
+TASK_ONLY := $(RUN)/task_only/metrics.json
 DEMOS := $(RUN)/demos.npz
 FEATURES := $(RUN)/expert_features.json
 LEARNED := $(RUN)/irl/summary.json
 EVALUATION := $(RUN)/evaluation.json
 REPORT := $(RUN)/report/index.html
 
-.PHONY: help install run expert demos features irl evaluate report status sweep test test-all lint bench
+.PHONY: help install run expert task-only demos features irl evaluate report status sweep test test-all lint bench
 
 ## help     : list the targets
 help:
@@ -51,6 +52,11 @@ expert: $(EXPERT)
 $(EXPERT): $(P)/expert.toml
 	$(IRL) expert --run-dir $(RUN)
 
+## task-only: style runs: the agent trained on the task reward alone -> RUN/task_only/
+task-only: $(TASK_ONLY)
+$(TASK_ONLY): $(P)/task-only.toml
+	$(IRL) task-only --run-dir $(RUN)
+
 ## demos    : roll the expert out -> RUN/demos.npz
 demos: $(DEMOS)
 $(DEMOS): $(P)/demos.toml $(EXPERT)
@@ -68,7 +74,7 @@ $(LEARNED): $(P)/learn.toml $(FEATURES)
 
 ## evaluate : score every policy on the true task -> RUN/evaluation.json
 evaluate: $(EVALUATION)
-$(EVALUATION): $(P)/evaluate.toml $(EXPERT) $(LEARNED)
+$(EVALUATION): $(P)/evaluate.toml $(EXPERT) $(TASK_ONLY) $(LEARNED)
 	$(IRL) evaluate --run-dir $(RUN)
 
 ## report   : tables and figures -> RUN/report/index.html

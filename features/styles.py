@@ -3,9 +3,10 @@
 A style has three parts, all functions of (achieved_goal, desired_goal) so that HER can relabel them:
 
 - a **rule** (``violating``), the yes/no question the style metrics count;
-- a bounded **style feature** in [0, 1], positive exactly where the rule is broken, that its feature map
-  appends to the task features, so the style's true reward ``r* = task reward - cost * feature`` is
-  ``w* . phi + c`` (realisable by construction);
+- a bounded **style feature** in [0, 1], a hinge that is 1 wherever the rule is broken and ramps down to
+  0 over ``FEATURE_BAND`` on the kept side (a warning band: near-misses count too, and a learner feels
+  the zone before it enters), which a style map appends to the success indicator, so that the style's
+  true reward ``r* = task reward - cost * feature`` is ``w* . phi + c`` (realisable by construction);
 - a **goal filter** (``goal_ok``) that resamples goals for which an expert could not keep the rule.
 
 Geometry (metres, panda-gym's frame; the end-effector starts near (0.04, 0, 0.20), goals are uniform in
@@ -26,8 +27,8 @@ import numpy as np
 EE_START = np.array([0.0384, 0.0, 0.1974])
 #: panda-gym Reach's goal box.
 GOAL_LOW, GOAL_HIGH = np.array([-0.15, -0.15, 0.0]), np.array([0.15, 0.15, 0.3])
-#: Depth over which a style feature ramps from 0 (rule just kept) to 1.
-FEATURE_DEPTH = 0.02
+#: Width of the band on the kept side of the rule over which a style feature ramps from 0 to 1.
+FEATURE_BAND = 0.03
 
 STYLES = ("none", "above", "avoid")
 
@@ -82,9 +83,10 @@ class Style:
         return self.depth(achieved_goal, desired_goal) > 0
 
     def feature(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
-        """The bounded style feature, shape (..., 1): 0 where the rule holds, ramping to 1 at
-        ``FEATURE_DEPTH`` inside it; a few violating steps move mu well above its noise floor."""
-        return np.clip(self.depth(achieved_goal, desired_goal) / FEATURE_DEPTH, 0.0, 1.0)[..., None]
+        """The bounded style feature, shape (..., 1): 1 where the rule is broken, 0 beyond
+        ``FEATURE_BAND`` on the kept side, linear in between."""
+        depth = self.depth(achieved_goal, desired_goal)
+        return np.clip(1.0 + depth / FEATURE_BAND, 0.0, 1.0)[..., None]
 
     def clearance(self, achieved_goal: np.ndarray) -> np.ndarray:
         """Distance from the zone's surface (negative inside), shape (...); ``avoid`` only."""

@@ -125,4 +125,5 @@ def test_a_run_without_a_style_has_no_style_columns_or_task_only_agent(smoke_run
     assert evaluation["style"] == "none" and "task-only" not in evaluation["policies"]
     assert not any("style" in entry for entry in evaluation["policies"].values())
     assert "violation" not in (smoke_run / "report" / "report.md").read_text()
-    assert not (smoke_run / "task_only").exists()
+    assert json.loads((smoke_run / "task_only" / "metrics.json").read_text())["trained"] is False
+    assert not (smoke_run / "task_only" / "model.zip").exists()

@@ -13,7 +13,7 @@ from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
 from features import get_feature_map
 from features.maps import MAP_STYLE, REACH_THRESHOLD
-from features.styles import EE_START, GOAL_HIGH, GOAL_LOW, Style, StyleGeometry
+from features.styles import EE_START, FEATURE_BAND, GOAL_HIGH, GOAL_LOW, Style, StyleGeometry
 from irl.cli import main
 from irl.maths.style import cosine_similarity, epic_distance, reference_states, summarise_style
 
@@ -40,13 +40,16 @@ def test_the_style_reward_is_exactly_w_star_dot_phi_plus_c(name):
     assert 0 < style.violating(achieved, desired).mean() < 1
 
 
-def test_the_style_feature_is_positive_exactly_where_the_rule_is_broken():
+def test_the_style_feature_is_1_where_the_rule_is_broken_and_0_beyond_its_band():
     for name in STYLES:
         style = Style(name)
         achieved, desired = _states(np.random.default_rng(3), 4000)
         feature = style.feature(achieved, desired)[..., 0]
-        np.testing.assert_array_equal(feature > 0, style.violating(achieved, desired))
-        assert np.all((feature >= 0) & (feature <= 1))
+        depth = style.depth(achieved, desired)
+        assert np.all(feature[style.violating(achieved, desired)] == 1.0)
+        assert np.all(feature[depth <= -FEATURE_BAND] == 0.0)
+        band = (depth > -FEATURE_BAND) & (depth <= 0)
+        assert band.any() and np.all((feature[band] > 0) & (feature[band] <= 1))
 
 
 def _episode(points, goal):
@@ -244,3 +247,92 @@ def test_an_impossible_goal_filter_is_a_user_error():
     with pytest.raises(UserError, match="no goal"):
         env.reset(seed=0)
     env.close()
+
+
+TINY = dict(
+    timesteps=250,
+    learning_rate=1e-3,
+    batch_size=32,
+    tau=0.05,
+    gamma=0.95,
+    net_arch=(16,),
+    buffer_size=1000,
+    learning_starts=100,
+    her_strategy="future",
+    her_k=4,
+    noise="gaussian",
+    noise_sigma=0.1,
+)
+
+
+def _count_true_reward_calls(monkeypatch):
+    """Make every base env record calls of its own compute_reward (the task reward) into the list returned."""
+    import experts.envs
+
+    calls = []
+    make_base_env = experts.envs.make_base_env
+
+    def instrumented(env_id):
+        env = make_base_env(env_id)
+        env.compute_reward = lambda *args, **kwargs: calls.append(1) or np.zeros(1)
+        return env
+
+    monkeypatch.setattr(experts.envs, "make_base_env", instrumented)
+    return calls
+
+
+def _sampled_rewards(model):
+    batch = model.replay_buffer.sample(256)  # HER relabels most of these goals
+    next_obs = {k: v.numpy() for k, v in batch.next_observations.items()}
+    return batch.rewards.numpy().ravel(), next_obs["achieved_goal"], next_obs["desired_goal"]
+
+
+def test_a_trained_style_expert_learns_r_star_and_her_relabels_with_it(monkeypatch, tmp_path):
+    from experts.training import AgentSettings, train
+    from irl.config import load_config
+    from irl.pipeline.expert import true_reward
+    from tests.conftest import CONFIGS
+
+    config = load_config(CONFIGS / "smoke_avoid.toml")
+    calls = _count_true_reward_calls(monkeypatch)
+    style = config.run_style
+    model, _ = train(
+        AgentSettings(algo="td3", **TINY),
+        "PandaReach-v3",
+        50,
+        seed=0,
+        stream=Stream.EXPERT_TRAIN,
+        reward_fn=true_reward(config),
+        progress_bar=False,
+        goal_ok=style.goal_ok,
+    )
+    assert calls == []
+    rewards, achieved, desired = _sampled_rewards(model)
+    np.testing.assert_allclose(rewards, style.true_reward(achieved, desired, REACH_THRESHOLD), atol=1e-5)
+    assert np.any(style.feature(achieved, desired) > 0)  # the style cost was there to be seen
+
+
+def test_a_style_apprentice_sees_only_w_dot_phi_never_r_star_or_the_task_reward(monkeypatch):
+    from experts.training import AgentSettings, train
+    from features import LinearReward
+
+    style = Style("avoid")
+    phi = get_feature_map("reach_avoid")
+    reward = LinearReward.for_apprentice(phi, np.array([0.3, -1.0]))
+    calls = _count_true_reward_calls(monkeypatch)
+    model, _ = train(
+        AgentSettings(algo="td3", **TINY),
+        "PandaReach-v3",
+        50,
+        seed=1,
+        stream=Stream.APPRENTICE_TRAIN,
+        reward_fn=reward,
+        progress_bar=False,
+        goal_ok=style.goal_ok,
+    )
+    assert calls == []
+    rewards, achieved, desired = _sampled_rewards(model)
+    np.testing.assert_allclose(rewards, reward(achieved, desired), atol=1e-5)
+    r_star = style.true_reward(achieved, desired, REACH_THRESHOLD)
+    task = -(np.linalg.norm(achieved - desired, axis=-1) >= REACH_THRESHOLD).astype(float)
+    assert not np.allclose(rewards, r_star, atol=1e-3) and not np.allclose(rewards, task, atol=1e-3)

@@ -32,10 +32,10 @@ def stage_files(config: Config, paths: RunPaths) -> dict[str, StageFiles]:
     """The inputs and outputs of every stage of ``config``, in pipeline order."""
     histories = tuple(paths.history(m) for m in config.irl.methods)
     expert = (paths.expert_metrics,) + (() if config.expert.algo == "scripted" else (paths.expert_model,))
-    task_only = (paths.task_only_metrics, paths.task_only_model) if config.run_style.active else ()
+    task_only = (paths.task_only_metrics,) + ((paths.task_only_model,) if config.run_style.active else ())
     return {
         "expert": StageFiles((paths.params("expert"),), expert),
-        **({"task-only": StageFiles((paths.params("task-only"),), task_only)} if task_only else {}),
+        "task-only": StageFiles((paths.params("task-only"),), task_only),
         "demos": StageFiles((paths.params("demos"), *expert), (paths.demos,)),
         "features": StageFiles((paths.params("features"), paths.demos), (paths.expert_features,)),
         **{

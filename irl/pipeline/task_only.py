@@ -14,12 +14,18 @@ from irl.pipeline.wiring import agent_settings, goal_filter
 
 def run_task_only(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     """Train TD3/DDPG + HER with the [apprentice] settings (its from-scratch budget, no early stop) on
-    the env's own reward, on the run's goals. Without a style the expert is that agent: nothing to do."""
-    if not config.run_style.active:
-        log("task-only: no style, so the expert itself is the task-only agent; nothing to train")
-        return
+    the env's own reward, on the run's goals. Without a style the expert is that agent: the stage only
+    records so in ``task_only/metrics.json``."""
     stamp = StageStamp("task-only", config, paths)
     if stamp.skip(force, log):
+        return
+    if not config.run_style.active:
+        paths.task_only_model.unlink(missing_ok=True)
+        write_json(
+            paths.task_only_metrics, {"trained": False, "why": "no style: the expert is the task-only agent"}
+        )
+        stamp.record()
+        log("task-only: no style, so the expert itself is the task-only agent; nothing to train")
         return
     run, settings = config.run, agent_settings(config.apprentice, config.features.gamma)
     log(f"task-only: training {settings.algo.upper()} + HER on the task reward ({settings.timesteps} steps)")
@@ -30,7 +36,7 @@ def run_task_only(config: Config, paths: RunPaths, force: bool, log: Log) -> Non
     save_model(model, paths.task_only_model)
     write_json(
         paths.task_only_metrics,
-        {**metrics, "seed": run.seed, "wall_s": round(time.perf_counter() - start, 3)},
+        {"trained": True, **metrics, "seed": run.seed, "wall_s": round(time.perf_counter() - start, 3)},
     )
     stamp.record()
     log(f"task-only: trained in {metrics['train_wall_s']:.0f} s -> {paths.task_only_model}")
