@@ -42,6 +42,7 @@ class StyledReacher:
     BUFFER = 0.03  # metres of extra clearance: the arm lags its commands by up to a few cm
     SLOW = 0.7  # half speed (2.5 cm a step) near the zone, where the arm's lag could carry it in
     DESCENT = 0.4  # the arm overshoots downwards most: descend at 2 cm a step
+    NEAR = 1 / 3  # above: descend once this close to the goal horizontally, in units of above_radius
 
     def __init__(self, style: Style, gain: float = 1.0) -> None:
         self.style, self.gain = style, gain
@@ -53,7 +54,7 @@ class StyledReacher:
 
     def _above(self, achieved: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         g = self.style.geometry
-        far = np.linalg.norm(achieved[:, :2] - goal[:, :2], axis=-1) > g.above_radius / 3
+        far = np.linalg.norm(achieved[:, :2] - goal[:, :2], axis=-1) > g.above_radius * self.NEAR
         hold = np.column_stack([goal[:, :2], goal[:, 2] + g.above_margin + self.BUFFER])
         low = np.array([-1.0, -1.0, -self.DESCENT])
         return np.where(far[:, None], hold, goal), low, np.ones(3)

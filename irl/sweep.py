@@ -223,9 +223,12 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
     expert = read_json(paths.expert_metrics, "expert metrics", "expert")
     summary = read_json(paths.irl_summary, "IRL summary", "learn")
     record["policies"] = {
-        name: {k: entry[k] for k in ("success_rate", "normalised_mean_return")}
+        name: {
+            **{k: entry[k] for k in ("success_rate", "normalised_mean_return")},
+            **({"violation_rate": entry["style"]["violation_rate"]} if "style" in entry else {}),
+        }
         for name, entry in evaluation["policies"].items()
-        if entry["kind"] in ("expert", "random", "mixture")
+        if entry["kind"] in ("expert", "random", "task-only", "mixture")
     }
     record["methods"] = {
         m: {
@@ -239,6 +242,10 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
         s["apprentice_env_steps"] for s in summary.values()
     )
     return record
+
+
+#: What is compared over seeds, per policy; the style's violation rate only in style runs (else None).
+SEED_METRICS = ("success_rate", "normalised_mean_return", "violation_rate")
 
 
 def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]) -> dict[str, Any]:
@@ -263,8 +270,10 @@ def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]
         "failed": {str(s): r["error"] for s, r in records.items() if r["status"] != "done"},
         "policies": {
             name: {
-                metric: over([r["policies"][name][metric] for r in done.values() if name in r["policies"]])
-                for metric in ("success_rate", "normalised_mean_return")
+                metric: over(
+                    [p[name][metric] for r in done.values() if metric in (p := r["policies"]).get(name, {})]
+                )
+                for metric in SEED_METRICS
             }
             for name in names
         },
@@ -285,4 +294,4 @@ def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]
 
 
 def _policy_order(name: str) -> tuple[int, str]:
-    return ({"expert": 0, "random": 1}.get(name, 2), name)
+    return ({"expert": 0, "random": 1, "task-only": 2}.get(name, 3), name)

@@ -11,7 +11,16 @@ from common.files import write_text
 from irl.report.document import html_head
 from irl.report.figures import new_figure, save_figure
 
-METRICS = {"success_rate": "true success", "normalised_mean_return": "normalised return"}
+METRICS = {
+    "success_rate": "true success",
+    "normalised_mean_return": "normalised return",
+    "violation_rate": "style violation",
+}
+
+
+def _metrics(summary: dict[str, Any]) -> dict[str, str]:
+    """The metrics some policy has over seeds (no style column without a style)."""
+    return {m: label for m, label in METRICS.items() if any(p[m] for p in summary["policies"].values())}
 
 
 def _cell(stats: dict[str, Any] | None, key: str, digits: int = 3) -> str:
@@ -24,9 +33,10 @@ def _cell(stats: dict[str, Any] | None, key: str, digits: int = 3) -> str:
 
 def plot_seeds(summary: dict[str, Any], path: Path) -> None:
     """Per policy and metric: every seed's score, and the IQM with its 95% bootstrap interval."""
-    fig, axes = new_figure(1, len(METRICS), figsize=(6 * len(METRICS), 4), squeeze=False)
+    metrics = _metrics(summary)
+    fig, axes = new_figure(1, len(metrics), figsize=(6 * len(metrics), 4), squeeze=False)
     names = list(summary["policies"])
-    for ax, (metric, label) in zip(axes[0], METRICS.items(), strict=True):
+    for ax, (metric, label) in zip(axes[0], metrics.items(), strict=True):
         for i, name in enumerate(names):
             stats = summary["policies"][name][metric]
             if stats is None:
@@ -46,14 +56,15 @@ def write_sweep_report(summary: dict[str, Any], out: Path) -> None:
     """``index.html`` (self-contained) with the statistics table, convergence per method and the figure."""
     plot_seeds(summary, out / "seeds.png")
     esc = html.escape
+    metrics = _metrics(summary)
     rows = "".join(
         f"<tr><td>{esc(name)}</td>"
-        + "".join(f"<td>{_cell(stats[m], k)}</td>" for m in METRICS for k in ("mean", "iqm"))
+        + "".join(f"<td>{_cell(stats[m], k)}</td>" for m in metrics for k in ("mean", "iqm"))
         + "</tr>"
         for name, stats in summary["policies"].items()
     )
     head = "".join(
-        f"<th>{esc(label)} {k} (95% CI)</th>" for label in METRICS.values() for k in ("mean", "IQM")
+        f"<th>{esc(label)} {k} (95% CI)</th>" for label in metrics.values() for k in ("mean", "IQM")
     )
     methods = "".join(
         f"<li>{esc(m)}: converged in {s['converged_seeds']} of {summary['finished']} seeds; apprentices "
