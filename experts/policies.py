@@ -40,7 +40,7 @@ class StyledReacher:
     """
 
     BUFFER = 0.03  # metres of extra clearance: the arm lags its commands by up to a few cm
-    SLOW = 0.7  # half speed (2.5 cm a step) near the zone, where the arm's lag could carry it in
+    SLOW = 0.7  # 3.5 cm a step near the zone, where the arm's lag could carry it in
     DESCENT = 0.4  # the arm overshoots downwards most: descend at 2 cm a step
     NEAR = 1 / 3  # above: descend once this close to the goal horizontally, in units of above_radius
 
@@ -72,7 +72,7 @@ class StyledReacher:
         waypoint = centre + 1.5 * safe * _unit(bisector)
         clearance = self.style.clearance(achieved)
         waypoint = waypoint + np.where((clearance < self.BUFFER)[:, None], 0.05 * n_arm, 0.0)
-        # Half speed near the zone, where the arm's lag could carry it in.
+        # Slower near the zone, where the arm's lag could carry it in.
         limit = np.where((blocked | (clearance < 2 * self.BUFFER))[:, None], self.SLOW, 1.0)
         return np.where(blocked[:, None], waypoint, goal), -limit, limit
 

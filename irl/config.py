@@ -107,7 +107,9 @@ class ExpertConfig(AgentConfig):
 class StyleConfig:
     """[style]: the geometry of the styles (metres); used only when [expert] style is not "none"."""
 
-    cost: float = _positive(4.0, "style cost per step at full depth, in units of the task's -1 per step")
+    cost: float = _positive(
+        4.0, "cost per step where the style feature is 1 (rule broken), in units of the task's -1 per step"
+    )
     above_margin: float = _positive(0.05, "above: height over the goal kept while far from it")
     above_radius: float = _positive(0.03, "above: horizontal distance to the goal below which it may descend")
     above_goal_z_max: float = _positive(0.14, "above: goals higher than this are resampled")
