@@ -1,6 +1,8 @@
 """Policies as batched, deterministic callables: obs dict of (n, dim) arrays -> actions (n, 3)."""
 
 import functools
+import hashlib
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -157,6 +159,18 @@ class Saved:
 
 
 PolicySpec = Scripted | Random | Saved
+
+
+def behaviour_digest(path: Path) -> str | None:
+    """SHA-256 of a saved SB3 model's networks (its ``policy.pth``), None for a missing or damaged file.
+
+    Two models with equal networks act identically; their files still differ, since SB3 stores save times.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return hashlib.sha256(archive.read("policy.pth")).hexdigest()
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None
 
 
 @functools.lru_cache(maxsize=8)

@@ -127,3 +127,44 @@ def test_a_run_without_a_style_has_no_style_columns_or_task_only_agent(smoke_run
     assert "violation" not in (smoke_run / "report" / "report.md").read_text()
     assert json.loads((smoke_run / "task_only" / "metrics.json").read_text())["trained"] is False
     assert not (smoke_run / "task_only" / "model.zip").exists()
+
+
+def test_both_methods_share_the_first_apprentice_and_the_random_policys_mu(smoke_run):
+    from experts.policies import behaviour_digest
+
+    first = {
+        m: json.loads((smoke_run / f"irl/{m}/history.json").read_text()) for m in ("max-margin", "projection")
+    }
+    # Other tests rerun learn on this run folder: whichever method ran last may have reused its own work.
+    assert first["projection"]["iterations"][1]["metrics"]["shared"] is True
+    assert first["projection"]["iterations"][0]["mu"] == first["max-margin"]["iterations"][0]["mu"]
+    digests = {m: behaviour_digest(smoke_run / f"irl/{m}/iter_001/apprentice.zip") for m in first}
+    assert digests["max-margin"] == digests["projection"] is not None
+    evaluation = json.loads((smoke_run / "evaluation.json").read_text())["policies"]
+    for key in ("success_rate", "mean_return", "mu"):  # the shared apprentice, played once, scores alike
+        assert evaluation["max-margin/apprentice_1"][key] == evaluation["projection/apprentice_1"][key]
+
+
+def test_a_forced_learn_redoes_the_shared_work_too(tmp_path):
+    from tests.conftest import CONFIGS
+
+    run = tmp_path / "run"
+    assert (
+        main(
+            [
+                "pipeline",
+                "--config",
+                str(CONFIGS / "smoke.toml"),
+                "--run-dir",
+                str(run),
+                "--set",
+                "irl.max_iterations=1",
+            ]
+        )
+        == 0
+    )
+    shared_before = sorted(p.name for p in (run / "irl" / "shared").glob("*/*"))
+    assert main(["learn", "--run-dir", str(run), "--method", "max-margin", "--force"]) == 0
+    history = json.loads((run / "irl/max-margin/history.json").read_text())
+    assert history["iterations"][1]["metrics"]["shared"] is False  # retrained, not taken from shared/
+    assert sorted(p.name for p in (run / "irl" / "shared").glob("*/*")) != [] and shared_before

@@ -8,7 +8,7 @@ import numpy as np
 
 from common.errors import UserError
 from common.files import read_json, write_json, write_npz
-from experts.policies import PolicySpec, Random, Saved
+from experts.policies import PolicySpec, Random, Saved, behaviour_digest
 from experts.rollouts import Episodes, RolloutRunner
 from experts.seeding import Stream, episode_seeds, stream_rng
 from features import FeatureMap, estimate_feature_expectations
@@ -39,8 +39,28 @@ def mixture_episodes(
     return episodes.take(restore)
 
 
+def mixture_of(components: Sequence[Episodes], lam: np.ndarray, rng: Any) -> Episodes:
+    """The mixture's episodes from its components' own episodes on the same seeds, with no new rollout.
+
+    Each episode is played by one component drawn with probability lam (the draws of
+    :func:`mixture_episodes`); a deterministic policy plays the same episode on the same seed, so that
+    episode is the component's own.
+    """
+    choice = rng.choice(len(components), size=len(components[0]), p=lam)
+    rows = np.arange(len(choice))
+    arrays = {
+        name: np.stack([getattr(c, name) for c in components])[choice, rows]
+        for name in Episodes.__dataclass_fields__
+    }
+    return Episodes(**arrays)
+
+
 class Scoreboard:
-    """True-task scores, style metrics (in a style run) and end-effector paths of every policy, by name."""
+    """True-task scores, style metrics (in a style run) and end-effector paths of every policy, by name.
+
+    ``rollouts`` plays a saved model at most once: two apprentices with equal networks (both methods train
+    the same first one) share their episodes.
+    """
 
     def __init__(
         self, feature_map: FeatureMap, gamma: float, mu_expert: np.ndarray, style: Style, log: Log
@@ -49,6 +69,16 @@ class Scoreboard:
         self.style = style
         self.scores: dict[str, dict[str, Any]] = {}
         self.paths: dict[str, np.ndarray] = {}
+        self._played: dict[str, Episodes] = {}
+
+    def rollouts(self, runner: RolloutRunner, policy: Saved, seeds: np.ndarray) -> Episodes:
+        """The evaluation episodes of a saved model, rolled out only for a model not seen before."""
+        digest = behaviour_digest(policy.path)
+        if digest is None:  # unreadable: let the rollout raise its one-line error
+            return runner.run(policy, seeds)
+        if digest not in self._played:
+            self._played[digest] = runner.run(policy, seeds)
+        return self._played[digest]
 
     def add(self, name: str, kind: str, episodes: Episodes, train_steps: int, **extra: Any) -> None:
         estimate = estimate_feature_expectations(features_of(episodes, self.feature_map), self.gamma)
@@ -84,7 +114,8 @@ def _score_method(
 ) -> None:
     """Every apprentice of ``method`` and its mixture."""
     history = load_history(paths.history(method), method)
-    policies: dict[int, PolicySpec] = {}
+    policies: dict[int, Saved] = {}
+    played: dict[int, Episodes] = {}
     steps: dict[int, int] = {}
     lineage_steps: dict[int, int] = {}
     for it in history["iterations"][1:]:
@@ -93,10 +124,11 @@ def _score_method(
         steps[index] = it["metrics"].get("timesteps", 0)
         # A warm-started apprentice also embodies the training of the one it started from.
         lineage_steps[index] = steps[index] + lineage_steps.get(it["metrics"].get("warm_start_from"), 0)
+        played[index] = board.rollouts(runner, policies[index], seeds)
         board.add(
             f"{method}/apprentice_{index}",
             "apprentice",
-            runner.run(policies[index], seeds),
+            played[index],
             lineage_steps[index],
             method=method,
             iteration=index,
@@ -108,7 +140,7 @@ def _score_method(
     lam = np.asarray(mixture["lambda"])
     methods = list(config.irl.methods)
     rng = stream_rng(Stream.EVALUATION, config.run.seed, salt=1 + methods.index(method))
-    episodes = mixture_episodes(runner, [policies[i] for i in mixture["indices"]], lam, seeds, rng)
+    episodes = mixture_of([played[i] for i in mixture["indices"]], lam, rng)
     board.add(
         f"{method}/mixture",
         "mixture",

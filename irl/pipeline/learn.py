@@ -7,6 +7,9 @@ in one step, so a folder that exists is complete.
 """
 
 import dataclasses
+import hashlib
+import json
+import os
 import shutil
 import time
 from collections.abc import Callable, Sequence
@@ -19,13 +22,14 @@ import numpy as np
 from common.errors import UserError
 from common.files import (
     make_staging_dir,
+    read_json,
     remove_leftovers,
     to_json,
     write_if_changed,
     write_json,
     write_npz,
 )
-from experts.policies import PolicySpec, Random, Saved
+from experts.policies import PolicySpec, Random, Saved, behaviour_digest
 from experts.rollouts import Episodes, load_episodes
 from experts.seeding import Stream, episode_seeds
 from experts.training import EarlyStop, save_model, train
@@ -81,6 +85,7 @@ class MethodRun:
         self.runner = rollout_runner(config)
         self.pending: dict[int, _Pending] = {}
         self.apprentice_mus: dict[int, np.ndarray] = {}
+        self.shared = paths.root / "irl" / "shared"  # one folder per set of stage inputs, see below
 
     # -- resuming --------------------------------------------------------------------------------
 
@@ -94,6 +99,7 @@ class MethodRun:
         method_dir, record = self.paths.method_dir(self.method), self.paths.method_inputs(self.method)
         if method_dir.exists() and (force or read_record(record) != inputs):
             shutil.rmtree(method_dir)
+        self.shared = self.shared_root(inputs, force)
         method_dir.mkdir(parents=True, exist_ok=True)
         write_json(record, inputs)
         self.paths.history(self.method).unlink(missing_ok=True)  # stale until this run finishes
@@ -107,9 +113,32 @@ class MethodRun:
     # -- the loop's two steps --------------------------------------------------------------------
 
     def train_apprentice(self, index: int, w: np.ndarray) -> dict[str, Any]:
-        """Train apprentice ``index`` on r = w.phi; its model waits in the iteration's staging folder."""
+        """Train apprentice ``index`` on r = w.phi; its model waits in the iteration's staging folder.
+
+        Another method that reached the same w with the same parent (both start from mu_E - mu^(0)) has
+        trained this very apprentice already: its model and metrics are taken from ``irl/shared/``. The unit
+        w is compared to 6 decimals: the max-margin solver returns mu_E - mu^(0) to about 1e-8, and the
+        learner stores rewards as float32.
+        """
         reward = LinearReward.for_apprentice(self.feature_map, w)
         parent = self.warm_start_parent(w)
+        model_file = self.staging(index).folder / APPRENTICE_MODEL
+        parent_model = None if parent is None else self.paths.apprentice_model(self.method, parent)
+        shared = self.shared_entry(
+            "apprentice",
+            index=index,
+            w=np.round(reward.w, 6).tolist(),
+            parent=None if parent_model is None else behaviour_digest(parent_model),
+        )
+        if (shared / "metrics.json").is_file():
+            shutil.copyfile(shared / APPRENTICE_MODEL, model_file)
+            self.log(
+                f"learn {self.method}: iteration {index}: the same apprentice as another method's; reused"
+            )
+            return {
+                **read_json(shared / "metrics.json", "shared apprentice", "learn --force"),
+                "shared": True,
+            }
         origin = "from scratch" if parent is None else f"warm from apprentice {parent}"
         w_shown = np.round(reward.w, 3).tolist()
         self.log(f"learn {self.method}: iteration {index}: training {origin} on w = {w_shown}")
@@ -121,7 +150,7 @@ class MethodRun:
             seed,
             Stream.APPRENTICE_TRAIN,
             reward_fn=reward,
-            init_from=None if parent is None else self.paths.apprentice_model(self.method, parent),
+            init_from=parent_model,
             early_stop=self.early_stop(reward),
             replay=self.replayed_episodes() if parent is None else None,
             goal_ok=goal_filter(self.config),
@@ -131,33 +160,46 @@ class MethodRun:
                 f"learn {self.method}: iteration {index}: matched the expert under w after "
                 f"{metrics['timesteps']} env steps"
             )
-        save_model(model, self.staging(index).folder / APPRENTICE_MODEL)
-        return {
+        save_model(model, model_file)
+        result = {
             **metrics,
             "seed": seed,
             "reward_w": reward.w.tolist(),
             "reward_offset": reward.offset,
             "warm_start_from": parent,
         }
+        publish(shared, {"metrics.json": to_json(result)}, {APPRENTICE_MODEL: model_file})
+        return {**result, "shared": False}
 
     def estimate_mu(self, index: int) -> tuple[np.ndarray, np.ndarray]:
-        """mu and its standard error of policy ``index`` (0: uniform random) from fresh rollouts."""
+        """mu and its standard error of policy ``index`` (0: uniform random) from fresh rollouts, or from
+        ``irl/shared/`` when another method has rolled out the same policy on the same seeds."""
         run = self.config.run
-        policy: PolicySpec = (
-            Random((run.seed, Stream.MU_ROLLOUTS))
-            if index == 0
-            else Saved(self.staging(index).folder / APPRENTICE_MODEL)
+        pending = self.staging(index)
+        model_file = pending.folder / APPRENTICE_MODEL
+        policy: PolicySpec = Random((run.seed, Stream.MU_ROLLOUTS)) if index == 0 else Saved(model_file)
+        shared = self.shared_entry(
+            "mu", index=index, policy="random" if index == 0 else behaviour_digest(model_file)
         )
+        if (shared / "mu.json").is_file():
+            record = read_json(shared / "mu.json", "shared mu", "learn --force")
+            pending.mu_wall_s = 0.0
+            if index == 0 and self.reuse > 0:
+                pending.random_episodes = load_episodes(shared / RANDOM_EPISODES, "rerun `irl learn --force`")
+            return np.asarray(record["mu"]), np.asarray(record["stderr"])
         seeds = episode_seeds(Stream.MU_ROLLOUTS, run.seed, self.config.irl.mu_episodes, salt=index)
         started = time.perf_counter()
         episodes = self.runner.run(policy, seeds)
         estimate = estimate_feature_expectations(
             features_of(episodes, self.feature_map), self.config.features.gamma
         )
-        pending = self.staging(index)
         pending.mu_wall_s = round(time.perf_counter() - started, 3)
+        arrays: dict[str, dict[str, np.ndarray]] = {}
         if index == 0 and self.reuse > 0:
             pending.random_episodes = episodes.take(slice(self.reuse))
+            arrays[RANDOM_EPISODES] = pending.random_episodes.arrays()
+        record = {"mu": estimate.mu.tolist(), "stderr": estimate.stderr.tolist()}
+        publish(shared, {"mu.json": to_json(record)}, arrays=arrays)
         return estimate.mu, estimate.stderr
 
     def commit(self, iteration: Iteration) -> None:
@@ -172,6 +214,23 @@ class MethodRun:
             self.apprentice_mus[iteration.index] = iteration.mu
         distance = np.linalg.norm(self.mu_expert - iteration.mu)
         self.log(f"learn {self.method}: iteration {iteration.index} done, ||mu_E - mu|| = {distance:.4f}")
+
+    # -- work shared between methods -------------------------------------------------------------
+
+    def shared_root(self, inputs: Digests, force: bool) -> Path:
+        """``irl/shared/<digest of the stage inputs>/``; folders of other inputs are stale and removed,
+        and ``--force`` redoes the shared work too."""
+        name = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()[:16]
+        base = self.paths.root / "irl" / "shared"
+        for stale in base.glob("*"):
+            if stale.is_dir() and (force or stale.name != name) and not stale.name.startswith("."):
+                shutil.rmtree(stale, ignore_errors=True)
+        return base / name
+
+    def shared_entry(self, kind: str, **key: Any) -> Path:
+        """The folder of one piece of shared work, named by the digest of everything it depends on."""
+        text = json.dumps({"kind": kind, **key}, sort_keys=True)
+        return self.shared / f"{kind}-{hashlib.sha256(text.encode()).hexdigest()[:24]}"
 
     # -- what the steps are built from -----------------------------------------------------------
 
@@ -228,6 +287,28 @@ class MethodRun:
         )
         outcome = f"{result.stop_reason} with t = {result.final_t:.4f}{caveat}"
         self.log(f"learn {self.method}: {outcome} -> {history_path}")
+
+
+def publish(
+    folder: Path,
+    texts: dict[str, str],
+    files: dict[str, Path] | None = None,
+    arrays: dict[str, dict[str, np.ndarray]] | None = None,
+) -> None:
+    """Write a shared entry in a staging folder and rename it onto ``folder`` in one step; when another
+    method got there first (both are the same work), keep theirs."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = make_staging_dir(folder)
+    for name, text in texts.items():
+        (staging / name).write_text(text, encoding="utf-8")
+    for name, source in (files or {}).items():
+        shutil.copyfile(source, staging / name)
+    for name, content in (arrays or {}).items():
+        write_npz(staging / name, content)
+    try:
+        os.replace(staging, folder)
+    except OSError:  # the folder exists and is not empty: the same entry, already published
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Log) -> None:

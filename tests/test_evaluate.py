@@ -1,0 +1,53 @@
+"""Evaluation reuses work: a mixture is drawn from its components' own episodes, and a model whose
+networks equal another's is played once."""
+
+import numpy as np
+
+from experts.policies import Saved, Scripted, behaviour_digest
+from experts.rollouts import RolloutRunner
+from experts.seeding import Stream, episode_seeds
+from experts.training import AgentSettings, save_model, train
+from irl.pipeline.evaluate import mixture_episodes, mixture_of
+
+TINY = dict(
+    timesteps=120,
+    learning_rate=1e-3,
+    batch_size=32,
+    tau=0.05,
+    gamma=0.95,
+    net_arch=(16,),
+    buffer_size=1000,
+    learning_starts=100,
+    her_strategy="future",
+    her_k=4,
+    noise="gaussian",
+    noise_sigma=0.1,
+)
+
+
+def test_a_mixture_from_its_components_episodes_equals_rolling_it_out(tmp_path):
+    model, _ = train(AgentSettings(algo="td3", **TINY), "PandaReach-v3", 20, 0, Stream.APPRENTICE_TRAIN)
+    save_model(model, tmp_path / "a.zip")
+    policies = [Scripted(1.0), Saved(tmp_path / "a.zip")]
+    seeds = episode_seeds(Stream.EVALUATION, 0, 24)
+    lam = np.array([0.4, 0.6])
+    with RolloutRunner("PandaReach-v3", 20, n_envs=8) as runner:
+        rolled = mixture_episodes(runner, policies, lam, seeds, np.random.default_rng(5))
+        components = [runner.run(p, seeds) for p in policies]
+    drawn = mixture_of(components, lam, np.random.default_rng(5))
+    for name, array in rolled.arrays().items():
+        np.testing.assert_allclose(drawn.arrays()[name], array, atol=1e-6, err_msg=name)
+    assert 0 < (drawn.action[:, 0] == components[0].action[:, 0]).all(axis=1).sum() < len(seeds)  # both used
+
+
+def test_models_with_equal_networks_have_one_behaviour_digest(tmp_path):
+    settings = AgentSettings(algo="td3", **TINY)
+    for name in ("a", "b"):  # the same seed twice: equal networks, files saved at different times
+        model, _ = train(settings, "PandaReach-v3", 20, 0, Stream.APPRENTICE_TRAIN)
+        save_model(model, tmp_path / f"{name}.zip")
+    other, _ = train(settings, "PandaReach-v3", 20, 1, Stream.APPRENTICE_TRAIN)
+    save_model(other, tmp_path / "c.zip")
+    assert behaviour_digest(tmp_path / "a.zip") == behaviour_digest(tmp_path / "b.zip")
+    assert behaviour_digest(tmp_path / "a.zip") != behaviour_digest(tmp_path / "c.zip")
+    (tmp_path / "bad.zip").write_bytes(b"not a zip")
+    assert behaviour_digest(tmp_path / "bad.zip") is None and behaviour_digest(tmp_path / "none.zip") is None
