@@ -1,13 +1,16 @@
 """Rolling policies out for exactly T steps on chosen reset seeds, many envs in lockstep."""
 
 import multiprocessing
+import sys
 import zipfile
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from common.errors import UserError
 from common.files import write_npz
@@ -182,12 +185,27 @@ class RolloutRunner:
         self.close()
 
     def run(self, spec: PolicySpec, seeds: np.ndarray) -> Episodes:
-        """Roll the policy ``spec`` describes out once per reset seed in ``seeds``."""
+        """Roll the policy ``spec`` describes out once per reset seed in ``seeds``.
+
+        A progress bar counts the episodes on a terminal; elsewhere (logs, CI) nothing is drawn.
+        """
         chunks = [seeds[i : i + self.n_envs] for i in range(0, len(seeds), self.n_envs)]
+        bar = tqdm(
+            total=len(seeds), unit="episode", desc="rollouts", leave=False, disable=not sys.stderr.isatty()
+        )
+        parts = []
+        with bar:
+            for part in self._chunks(spec, chunks):
+                parts.append(part)
+                bar.update(len(part))
+        return Episodes.concatenate(parts)
+
+    def _chunks(self, spec: PolicySpec, chunks: list[np.ndarray]) -> Iterator[Episodes]:
+        """The episodes of each chunk, in order, as they finish."""
         if self.workers <= 1:
             if self._local is None:
                 self._local = _LockstepEnvs(self.env_id, self.horizon, self.n_envs, self.goal_ok)
-            parts = [self._local.run_chunk(spec, c, i) for i, c in enumerate(chunks)]
+            yield from (self._local.run_chunk(spec, c, i) for i, c in enumerate(chunks))
         else:
             if self._pool is None:
                 self._pool = ProcessPoolExecutor(
@@ -196,5 +214,4 @@ class RolloutRunner:
                     initializer=_start_worker,
                     initargs=(self.env_id, self.horizon, self.n_envs, self.goal_ok),
                 )
-            parts = list(self._pool.map(_worker_chunk, [spec] * len(chunks), chunks, range(len(chunks))))
-        return Episodes.concatenate(parts)
+            yield from self._pool.map(_worker_chunk, [spec] * len(chunks), chunks, range(len(chunks)))
