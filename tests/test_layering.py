@@ -58,7 +58,7 @@ def test_irl_maths_needs_only_numpy_cvxpy_and_features(path):
 
 @pytest.mark.parametrize("path", _files("experts"), ids=_ids)
 def test_the_simulator_layer_never_imports_irl(path):
-    allowed = {"numpy", "common", "features", "experts", "torch", "stable_baselines3", "gymnasium"}
+    allowed = {"numpy", "common", "features", "experts", "torch", "stable_baselines3", "gymnasium", "tqdm"}
     assert _outside(_imports(path), allowed | {"panda_gym", "pybullet"}) == set()
 
 
