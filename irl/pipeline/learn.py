@@ -85,7 +85,7 @@ class MethodRun:
         self.runner = rollout_runner(config)
         self.pending: dict[int, _Pending] = {}
         self.apprentice_mus: dict[int, np.ndarray] = {}
-        self.shared = paths.root / "irl" / "shared"  # one folder per set of stage inputs, see below
+        self.shared = paths.root / "irl" / "shared"  # narrowed to the inputs' own folder by resume()
 
     # -- resuming --------------------------------------------------------------------------------
 
