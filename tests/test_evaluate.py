@@ -8,25 +8,17 @@ from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
 from experts.training import AgentSettings, save_model, train
 from irl.pipeline.evaluate import mixture_episodes, mixture_of
-
-TINY = dict(
-    timesteps=120,
-    learning_rate=1e-3,
-    batch_size=32,
-    tau=0.05,
-    gamma=0.95,
-    net_arch=(16,),
-    buffer_size=1000,
-    learning_starts=100,
-    her_strategy="future",
-    her_k=4,
-    noise="gaussian",
-    noise_sigma=0.1,
-)
+from tests.conftest import TINY
 
 
 def test_a_mixture_from_its_components_episodes_equals_rolling_it_out(tmp_path):
-    model, _ = train(AgentSettings(algo="td3", **TINY), "PandaReach-v3", 20, 0, Stream.APPRENTICE_TRAIN)
+    model, _ = train(
+        AgentSettings(algo="td3", **{**TINY, "timesteps": 120}),
+        "PandaReach-v3",
+        20,
+        0,
+        Stream.APPRENTICE_TRAIN,
+    )
     save_model(model, tmp_path / "a.zip")
     policies = [Scripted(1.0), Saved(tmp_path / "a.zip")]
     seeds = episode_seeds(Stream.EVALUATION, 0, 24)
@@ -41,7 +33,7 @@ def test_a_mixture_from_its_components_episodes_equals_rolling_it_out(tmp_path):
 
 
 def test_models_with_equal_networks_have_one_behaviour_digest(tmp_path):
-    settings = AgentSettings(algo="td3", **TINY)
+    settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 120})
     for name in ("a", "b"):  # the same seed twice: equal networks, files saved at different times
         model, _ = train(settings, "PandaReach-v3", 20, 0, Stream.APPRENTICE_TRAIN)
         save_model(model, tmp_path / f"{name}.zip")

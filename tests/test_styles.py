@@ -16,6 +16,7 @@ from features.maps import MAP_STYLE, REACH_THRESHOLD
 from features.styles import EE_START, FEATURE_BAND, GOAL_HIGH, GOAL_LOW, Style, StyleGeometry
 from irl.cli import main
 from irl.maths.style import cosine_similarity, epic_distance, reference_states, summarise_style
+from tests.conftest import TINY
 
 STYLES = ("above", "avoid")
 MAP_STYLE_INVERSE = {style: name for name, style in MAP_STYLE.items()}
@@ -249,22 +250,6 @@ def test_an_impossible_goal_filter_is_a_user_error():
     env.close()
 
 
-TINY = dict(
-    timesteps=250,
-    learning_rate=1e-3,
-    batch_size=32,
-    tau=0.05,
-    gamma=0.95,
-    net_arch=(16,),
-    buffer_size=1000,
-    learning_starts=100,
-    her_strategy="future",
-    her_k=4,
-    noise="gaussian",
-    noise_sigma=0.1,
-)
-
-
 def _count_true_reward_calls(monkeypatch):
     """Make every base env record calls of its own compute_reward (the task reward) into the list returned."""
     import experts.envs
@@ -297,7 +282,7 @@ def test_a_trained_style_expert_learns_r_star_and_her_relabels_with_it(monkeypat
     calls = _count_true_reward_calls(monkeypatch)
     style = config.run_style
     model, _ = train(
-        AgentSettings(algo="td3", **TINY),
+        AgentSettings(algo="td3", **{**TINY, "timesteps": 250}),
         "PandaReach-v3",
         50,
         seed=0,
@@ -321,7 +306,7 @@ def test_a_style_apprentice_sees_only_w_dot_phi_never_r_star_or_the_task_reward(
     reward = LinearReward.for_apprentice(phi, np.array([0.3, -1.0]))
     calls = _count_true_reward_calls(monkeypatch)
     model, _ = train(
-        AgentSettings(algo="td3", **TINY),
+        AgentSettings(algo="td3", **{**TINY, "timesteps": 250}),
         "PandaReach-v3",
         50,
         seed=1,

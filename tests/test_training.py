@@ -10,21 +10,7 @@ from experts.policies import SB3Policy
 from experts.seeding import Stream
 from experts.training import AgentSettings, EarlyStop, load_model, save_model, train
 from features import get_feature_map
-
-TINY = dict(
-    timesteps=150,
-    learning_rate=1e-3,
-    batch_size=32,
-    tau=0.05,
-    gamma=0.95,
-    net_arch=(16,),
-    buffer_size=1000,
-    learning_starts=100,
-    her_strategy="future",
-    her_k=4,
-    noise="gaussian",
-    noise_sigma=0.1,
-)
+from tests.conftest import TINY
 
 
 @pytest.mark.parametrize(("algo", "noise"), [("td3", "gaussian"), ("ddpg", "ornstein-uhlenbeck")])
