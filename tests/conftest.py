@@ -37,3 +37,30 @@ def write_config(tmp_path):
         return path
 
     return write
+
+
+@pytest.fixture
+def true_reward_calls(monkeypatch):
+    """Every base env records calls of its own compute_reward (the task reward) into the list returned."""
+    import numpy as np
+
+    import experts.envs
+
+    calls = []
+    make_base_env = experts.envs.make_base_env
+
+    def instrumented(env_id):
+        env = make_base_env(env_id)
+        env.compute_reward = lambda *args, **kwargs: calls.append(1) or np.zeros(1)
+        return env
+
+    monkeypatch.setattr(experts.envs, "make_base_env", instrumented)
+    return calls
+
+
+def sampled_rewards(model):
+    """Rewards of 256 transitions sampled from ``model``'s HER buffer (most relabelled), with the achieved
+    and desired goals of the states they were given for."""
+    batch = model.replay_buffer.sample(256)
+    next_obs = {k: v.numpy() for k, v in batch.next_observations.items()}
+    return batch.rewards.numpy().ravel(), next_obs["achieved_goal"], next_obs["desired_goal"]

@@ -16,7 +16,7 @@ from features.maps import MAP_STYLE, REACH_THRESHOLD
 from features.styles import EE_START, FEATURE_BAND, GOAL_HIGH, GOAL_LOW, Style, StyleGeometry
 from irl.cli import main
 from irl.maths.style import cosine_similarity, epic_distance, reference_states, summarise_style
-from tests.conftest import TINY
+from tests.conftest import TINY, sampled_rewards
 
 STYLES = ("above", "avoid")
 MAP_STYLE_INVERSE = {style: name for name, style in MAP_STYLE.items()}
@@ -250,36 +250,13 @@ def test_an_impossible_goal_filter_is_a_user_error():
     env.close()
 
 
-def _count_true_reward_calls(monkeypatch):
-    """Make every base env record calls of its own compute_reward (the task reward) into the list returned."""
-    import experts.envs
-
-    calls = []
-    make_base_env = experts.envs.make_base_env
-
-    def instrumented(env_id):
-        env = make_base_env(env_id)
-        env.compute_reward = lambda *args, **kwargs: calls.append(1) or np.zeros(1)
-        return env
-
-    monkeypatch.setattr(experts.envs, "make_base_env", instrumented)
-    return calls
-
-
-def _sampled_rewards(model):
-    batch = model.replay_buffer.sample(256)  # HER relabels most of these goals
-    next_obs = {k: v.numpy() for k, v in batch.next_observations.items()}
-    return batch.rewards.numpy().ravel(), next_obs["achieved_goal"], next_obs["desired_goal"]
-
-
-def test_a_trained_style_expert_learns_r_star_and_her_relabels_with_it(monkeypatch, tmp_path):
+def test_a_trained_style_expert_learns_r_star_and_her_relabels_with_it(true_reward_calls):
     from experts.training import AgentSettings, train
     from irl.config import load_config
     from irl.pipeline.expert import true_reward
     from tests.conftest import CONFIGS
 
     config = load_config(CONFIGS / "smoke_avoid.toml")
-    calls = _count_true_reward_calls(monkeypatch)
     style = config.run_style
     model, _ = train(
         AgentSettings(algo="td3", **{**TINY, "timesteps": 250}),
@@ -291,20 +268,19 @@ def test_a_trained_style_expert_learns_r_star_and_her_relabels_with_it(monkeypat
         progress_bar=False,
         goal_ok=style.goal_ok,
     )
-    assert calls == []
-    rewards, achieved, desired = _sampled_rewards(model)
+    assert true_reward_calls == []
+    rewards, achieved, desired = sampled_rewards(model)
     np.testing.assert_allclose(rewards, style.true_reward(achieved, desired, REACH_THRESHOLD), atol=1e-5)
     assert np.any(style.feature(achieved, desired) > 0)  # the style cost was there to be seen
 
 
-def test_a_style_apprentice_sees_only_w_dot_phi_never_r_star_or_the_task_reward(monkeypatch):
+def test_a_style_apprentice_sees_only_w_dot_phi_never_r_star_or_the_task_reward(true_reward_calls):
     from experts.training import AgentSettings, train
     from features import LinearReward
 
     style = Style("avoid")
     phi = get_feature_map("reach_avoid")
     reward = LinearReward.for_apprentice(phi, np.array([0.3, -1.0]))
-    calls = _count_true_reward_calls(monkeypatch)
     model, _ = train(
         AgentSettings(algo="td3", **{**TINY, "timesteps": 250}),
         "PandaReach-v3",
@@ -315,8 +291,8 @@ def test_a_style_apprentice_sees_only_w_dot_phi_never_r_star_or_the_task_reward(
         progress_bar=False,
         goal_ok=style.goal_ok,
     )
-    assert calls == []
-    rewards, achieved, desired = _sampled_rewards(model)
+    assert true_reward_calls == []
+    rewards, achieved, desired = sampled_rewards(model)
     np.testing.assert_allclose(rewards, reward(achieved, desired), atol=1e-5)
     r_star = style.true_reward(achieved, desired, REACH_THRESHOLD)
     task = -(np.linalg.norm(achieved - desired, axis=-1) >= REACH_THRESHOLD).astype(float)

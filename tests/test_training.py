@@ -4,13 +4,12 @@ import numpy as np
 import pytest
 import torch
 
-import experts.envs
 from common.errors import UserError
 from experts.policies import SB3Policy
 from experts.seeding import Stream
 from experts.training import AgentSettings, EarlyStop, load_model, save_model, train
 from features import get_feature_map
-from tests.conftest import TINY
+from tests.conftest import TINY, sampled_rewards
 
 
 @pytest.mark.parametrize(("algo", "noise"), [("td3", "gaussian"), ("ddpg", "ornstein-uhlenbeck")])
@@ -31,19 +30,10 @@ def test_tiny_training_runs_saves_and_loads(tmp_path, algo, noise):
     np.testing.assert_allclose(policy(obs), SB3Policy(model)(obs), atol=1e-6)
 
 
-def test_apprentice_never_sees_the_true_reward(monkeypatch):
+def test_apprentice_never_sees_the_true_reward(true_reward_calls):
     """The env's own compute_reward must never run; every reward the learner samples is w . phi."""
     phi = get_feature_map("reach_rbf")
     w = np.array([-1.0, 0.3, -0.2, 0.5])
-    true_calls = []
-    make_base_env = experts.envs.make_base_env
-
-    def instrumented(env_id):
-        env = make_base_env(env_id)
-        env.compute_reward = lambda *args, **kwargs: true_calls.append(1) or np.zeros(1)
-        return env
-
-    monkeypatch.setattr(experts.envs, "make_base_env", instrumented)
     settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 250})
     model, _ = train(
         settings,
@@ -54,12 +44,10 @@ def test_apprentice_never_sees_the_true_reward(monkeypatch):
         reward_fn=lambda ag, dg: phi(ag, dg) @ w,
         progress_bar=False,
     )
-    assert true_calls == []
-    batch = model.replay_buffer.sample(256)  # HER relabels most of these goals
-    next_obs = {k: v.numpy() for k, v in batch.next_observations.items()}
-    expected = phi(next_obs["achieved_goal"], next_obs["desired_goal"]) @ w
-    np.testing.assert_allclose(batch.rewards.numpy().ravel(), expected, atol=1e-5)
-    assert not np.all(np.isin(batch.rewards.numpy(), [-1.0, 0.0]))  # not the sparse task reward
+    assert true_reward_calls == []
+    rewards, achieved, desired = sampled_rewards(model)  # HER relabels most of these goals
+    np.testing.assert_allclose(rewards, phi(achieved, desired) @ w, atol=1e-5)
+    assert not np.all(np.isin(rewards, [-1.0, 0.0]))  # not the sparse task reward
 
 
 def _apprentice(settings, w=None, seed=0, **options):

@@ -22,6 +22,13 @@ def save_figure(fig: Any, path: Path) -> None:
         fig.savefig(handle, format="png", dpi=110, bbox_inches="tight")
 
 
+def _integer_iterations_and_legend(*axes: Any, fontsize: str | None = None) -> None:
+    """What every per-iteration panel ends with: whole-number iterations on x, and its legend."""
+    for ax in axes:
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.legend(fontsize=fontsize)
+
+
 def plot_margins(histories: dict[str, dict], path: Path) -> None:
     fig, ax = new_figure(figsize=(6, 4))
     for method, h in histories.items():
@@ -59,9 +66,7 @@ def plot_distance_and_success(histories: dict[str, dict], evaluation: dict, path
         ylim=(-0.05, 1.05),
         title="True success of each apprentice",
     )
-    for ax in (left, right):
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.legend()
+    _integer_iterations_and_legend(left, right)
     save_figure(fig, path)
 
 
@@ -99,9 +104,7 @@ def plot_style_per_iteration(histories: dict[str, dict], evaluation: dict, path:
         ylim=(-0.05, 1.05),
         title="True success of each apprentice",
     )
-    for ax in (left, right):
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.legend(fontsize="small")
+    _integer_iterations_and_legend(left, right, fontsize="small")
     save_figure(fig, path)
 
 
@@ -117,9 +120,7 @@ def plot_reward_vs_true(histories: dict[str, dict], path: Path) -> None:
     right.set(
         xlabel="iteration i", ylabel="EPIC distance", ylim=(-0.02, 1.0), title="EPIC(w^(i) . phi, w* . phi)"
     )
-    for ax in (left, right):
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.legend(fontsize="small")
+    _integer_iterations_and_legend(left, right, fontsize="small")
     save_figure(fig, path)
 
 
