@@ -7,7 +7,7 @@ import numpy as np
 
 from common.errors import UserError
 from common.files import write_npz
-from experts.rollouts import Episodes
+from experts.episodes import Episodes
 
 SCHEMA_VERSION = 1
 ARRAY_FIELDS = ("observation", "achieved_goal", "desired_goal", "action", "true_reward", "success", "seeds")

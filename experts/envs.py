@@ -40,6 +40,19 @@ TRUE_REWARD = "true_reward"
 TRUE_SUCCESS = "is_success"
 
 
+_ENV_STEPS = [0]  # env steps taken in this process (and reported back by its rollout workers)
+
+
+def env_steps() -> int:
+    """Env steps taken so far by this process's envs and by the rollout workers it started."""
+    return _ENV_STEPS[0]
+
+
+def count_env_steps(steps: int) -> None:
+    """Add env steps taken elsewhere (a rollout worker process) to this process's count."""
+    _ENV_STEPS[0] += steps
+
+
 class FixedHorizon(gym.Wrapper):
     """Runs every episode for exactly ``horizon`` steps: reaching the goal never terminates it.
 
@@ -59,6 +72,7 @@ class FixedHorizon(gym.Wrapper):
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict]:
         obs, reward, _terminated, _truncated, info = self.env.step(action)
         self._steps += 1
+        _ENV_STEPS[0] += 1
         info[TRUE_REWARD] = float(reward)
         info[TRUE_SUCCESS] = bool(info.get("is_success", False))
         return obs, float(reward), False, self._steps >= self.horizon, info

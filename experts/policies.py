@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+import torch
 
 from common.files import file_digest
 from features.styles import Style
@@ -103,10 +104,17 @@ class UniformRandom:
 
 
 class SB3Policy:
-    """A saved SB3 model acting deterministically."""
+    """A saved SB3 model acting deterministically: ``model.predict(obs, deterministic=True)``, leaner.
+
+    ``predict`` walks every module to set eval mode and copies the observation on each call; in a
+    rollout that is a tenth of the time. Eval mode is set once here (the MLPs of TD3 and DDPG have no
+    dropout or batch norm, so the mode never changes an action); the arithmetic is predict's own.
+    """
 
     def __init__(self, model) -> None:  # noqa: ANN001  (any SB3 off-policy algorithm)
         self.model = model
+        self.policy = model.policy
+        self.policy.set_training_mode(False)
 
     @classmethod
     def load(cls, path: Path, like: Any = None) -> "SB3Policy":
@@ -116,7 +124,14 @@ class SB3Policy:
         return cls(load_model(path, like))
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        actions, _ = self.model.predict(obs, deterministic=True)
+        with torch.no_grad():
+            tensors = {key: torch.as_tensor(value) for key, value in obs.items()}
+            actions = self.policy._predict(tensors, deterministic=True).numpy()
+        if self.policy.squash_output:
+            actions = self.policy.unscale_action(actions)
+        else:
+            space = self.policy.action_space
+            actions = np.clip(actions, space.low, space.high)
         return np.asarray(actions, dtype=np.float32)
 
 

@@ -2,102 +2,17 @@
 
 import multiprocessing
 import sys
-import zipfile
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from common.errors import UserError
-from common.files import write_npz
-from experts.envs import TRUE_REWARD, TRUE_SUCCESS, GoalFilter, make_env
+from experts.envs import TRUE_REWARD, TRUE_SUCCESS, GoalFilter, count_env_steps, make_env
+from experts.episodes import Episodes
 from experts.policies import PolicySpec
 from experts.seeding import Stream
-
-
-@dataclass(frozen=True)
-class Episodes:
-    """Fixed-horizon episodes; E episodes of T steps.
-
-    Attributes:
-        observation: (E, T + 1, obs_dim), states s_0 .. s_T.
-        achieved_goal: (E, T + 1, 3), end-effector positions.
-        desired_goal: (E, T + 1, 3), the goal (constant within an episode).
-        action: (E, T, 3).
-        true_reward: (E, T), the task's sparse reward after each action.
-        success: (E, T), whether the state after action t is within the threshold.
-        seeds: (E,), the reset seed of each episode.
-    """
-
-    observation: np.ndarray
-    achieved_goal: np.ndarray
-    desired_goal: np.ndarray
-    action: np.ndarray
-    true_reward: np.ndarray
-    success: np.ndarray
-    seeds: np.ndarray
-
-    def __post_init__(self) -> None:
-        e, t1 = self.achieved_goal.shape[:2]
-        expected = {
-            "observation": (e, t1),
-            "desired_goal": (e, t1),
-            "action": (e, t1 - 1),
-            "true_reward": (e, t1 - 1),
-            "success": (e, t1 - 1),
-            "seeds": (e,),
-        }
-        for name, lead in expected.items():
-            if getattr(self, name).shape[: len(lead)] != lead:
-                raise ValueError(f"episodes field {name} has shape {getattr(self, name).shape}, needs {lead}")
-
-    @property
-    def horizon(self) -> int:
-        return self.action.shape[1]
-
-    def __len__(self) -> int:
-        return self.action.shape[0]
-
-    @property
-    def final_success(self) -> np.ndarray:
-        """(E,) success at the last step: the arm is at the goal when the episode ends."""
-        return self.success[:, -1]
-
-    @property
-    def returns(self) -> np.ndarray:
-        """(E,) undiscounted true return."""
-        return self.true_reward.sum(axis=1)
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """Every field by name, the arrays themselves (no copies)."""
-        return {name: getattr(self, name) for name in Episodes.__dataclass_fields__}
-
-    def take(self, index: slice | np.ndarray) -> "Episodes":
-        """The episodes ``index`` selects, in that order."""
-        return Episodes(**{name: array[index] for name, array in self.arrays().items()})
-
-    @staticmethod
-    def concatenate(parts: "list[Episodes]") -> "Episodes":
-        fields = Episodes.__dataclass_fields__
-        return Episodes(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in fields})
-
-
-def save_episodes(path: Path, episodes: Episodes) -> None:
-    """Write ``episodes`` as an .npz file, atomically."""
-    write_npz(path, episodes.arrays())
-
-
-def load_episodes(path: Path, fix: str) -> Episodes:
-    """Read a file of :func:`save_episodes`; a missing or damaged one is a UserError ending in ``fix``."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return Episodes(**{name: data[name] for name in Episodes.__dataclass_fields__})
-    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise UserError(f"rollout episodes {path} cannot be read ({exc}); {fix}") from None
 
 
 class _LockstepEnvs:
@@ -149,6 +64,10 @@ def _start_worker(env_id: str, horizon: int, n_envs: int, goal_ok: GoalFilter | 
     _WORKER = _LockstepEnvs(env_id, horizon, n_envs, goal_ok)
 
 
+def _worker_ready() -> None:
+    """A task that only makes the pool start a worker (which builds its envs on start)."""
+
+
 def _worker_chunk(spec: PolicySpec, seeds: np.ndarray, chunk: int) -> Episodes:
     assert _WORKER is not None, "worker process was not initialised"
     return _WORKER.run_chunk(spec, seeds, chunk)
@@ -179,7 +98,15 @@ class RolloutRunner:
         self._local = self._pool = None
 
     def __enter__(self) -> "RolloutRunner":
+        self.start()
         return self
+
+    def start(self) -> None:
+        """Start the worker processes now, without waiting for them: they import the simulator and build
+        their envs while the caller does other work (trains, loads files) before its first rollout."""
+        if self.workers > 1:
+            for _ in range(self.workers):
+                self._worker_pool().submit(_worker_ready)
 
     def __exit__(self, *exc: object) -> None:
         self.close()
@@ -207,11 +134,17 @@ class RolloutRunner:
                 self._local = _LockstepEnvs(self.env_id, self.horizon, self.n_envs, self.goal_ok)
             yield from (self._local.run_chunk(spec, c, i) for i, c in enumerate(chunks))
         else:
-            if self._pool is None:
-                self._pool = ProcessPoolExecutor(
-                    self.workers,
-                    mp_context=multiprocessing.get_context("spawn"),
-                    initializer=_start_worker,
-                    initargs=(self.env_id, self.horizon, self.n_envs, self.goal_ok),
-                )
-            yield from self._pool.map(_worker_chunk, [spec] * len(chunks), chunks, range(len(chunks)))
+            pool = self._worker_pool()
+            for part in pool.map(_worker_chunk, [spec] * len(chunks), chunks, range(len(chunks))):
+                count_env_steps(len(part) * part.horizon)  # taken in a worker: count them here
+                yield part
+
+    def _worker_pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                self.workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_start_worker,
+                initargs=(self.env_id, self.horizon, self.n_envs, self.goal_ok),
+            )
+        return self._pool

@@ -11,7 +11,7 @@ class Stream(IntEnum):
     """Each stream owns the reset seeds [value * 2**27, (value + 1) * 2**27)."""
 
     EXPERT_TRAIN = 0
-    EXPERT_EVAL = 1
+    EXPERT_EVAL = 1  # the expert's periodic checks while it trains
     DEMOS = 2
     APPRENTICE_TRAIN = 3
     MU_ROLLOUTS = 4

@@ -13,7 +13,7 @@ import torch
 from stable_baselines3 import DDPG, TD3, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import DictReplayBuffer
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from common.errors import NumericalError, UserError
 from common.files import atomic_path
 from experts.envs import GoalFilter, make_env
-from experts.rollouts import Episodes
+from experts.episodes import Episodes
 from experts.seeding import Stream
 
 
@@ -87,7 +87,13 @@ class EarlyStop:
     is_good: Callable[[np.ndarray, np.ndarray], bool]
 
 
-class _EarlyStopCallback(BaseCallback):
+class _Stopper(BaseCallback):
+    """A callback that may end training; ``stopped`` says whether it did."""
+
+    stopped = False
+
+
+class _EarlyStopCallback(_Stopper):
     def __init__(self, rule: EarlyStop) -> None:
         super().__init__()
         self.rule = rule
@@ -114,6 +120,35 @@ class _EarlyStopCallback(BaseCallback):
         if len(self.recent) == self.rule.episodes:
             achieved, desired = (np.stack(parts) for parts in zip(*self.recent, strict=True))
             self.stopped = bool(self.rule.is_good(achieved, desired))
+        return not self.stopped
+
+
+@dataclass(frozen=True)
+class PeriodicCheck:
+    """Every ``every`` env steps, ``score`` the model (e.g. its deterministic success on a few episodes);
+    end training once a score reaches ``target``. The budget stays a cap."""
+
+    every: int
+    score: Callable[[BaseAlgorithm], float]
+    target: float
+
+
+class _PeriodicCheckCallback(_Stopper):
+    def __init__(self, check: PeriodicCheck) -> None:
+        super().__init__()
+        self.check = check
+        self.scores: list[dict[str, float]] = []
+        self.stopped = False
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps % self.check.every:
+            return True
+        start = time.perf_counter()
+        score = float(self.check.score(self.model))
+        self.scores.append(
+            {"timesteps": self.num_timesteps, "score": score, "wall_s": round(time.perf_counter() - start, 3)}
+        )
+        self.stopped = score >= self.check.target
         return not self.stopped
 
 
@@ -242,6 +277,7 @@ def train(
     early_stop: EarlyStop | None = None,
     replay: Episodes | None = None,
     goal_ok: GoalFilter | None = None,
+    check: PeriodicCheck | None = None,
 ) -> tuple[BaseAlgorithm, dict[str, Any]]:
     """Train a model for ``settings.timesteps`` env steps; return it with its training metrics.
 
@@ -255,6 +291,8 @@ def train(
     With ``replay`` (episodes already collected, e.g. the loop's random rollouts) the buffer starts with
     their transitions under ``reward_fn``; they count towards ``learning_starts``.
     With ``goal_ok`` the env draws only the goals it accepts (a style's feasible goals).
+    With ``check`` (the expert's periodic evaluation), training ends once its score reaches its target;
+    the scores are in the metrics.
     """
     env = training_env(env_id, horizon, stream, seed, reward_fn, goal_ok)
     model = build_model(settings, env, seed)
@@ -270,9 +308,12 @@ def train(
     model.learning_starts = max(0, settings.learning_starts - reused)
     if progress_bar is None:
         progress_bar = sys.stderr.isatty()
-    callback = None if early_stop is None else _EarlyStopCallback(early_stop)
+    checker = None if check is None else _PeriodicCheckCallback(check)
+    stops: list[BaseCallback] = [] if checker is None else [checker]
+    if early_stop is not None:
+        stops.append(_EarlyStopCallback(early_stop))
     start = time.perf_counter()
-    model.learn(total_timesteps=settings.timesteps, progress_bar=progress_bar, callback=callback)
+    model.learn(total_timesteps=settings.timesteps, progress_bar=progress_bar, callback=CallbackList(stops))
     wall = time.perf_counter() - start
     env.close()
     if not all(torch.isfinite(p).all() for p in model.policy.parameters()):
@@ -283,9 +324,10 @@ def train(
         "algo": settings.algo,
         "timesteps": model.num_timesteps,
         "budget_timesteps": settings.timesteps,
-        "stopped_early": callback is not None and callback.stopped,
+        "stopped_early": any(isinstance(stop, _Stopper) and stop.stopped for stop in stops),
         "reused_transitions": reused,
         "train_wall_s": round(wall, 3),
+        **({} if checker is None else {"checks": checker.scores}),
     }
 
 

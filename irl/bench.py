@@ -1,24 +1,29 @@
 """``irl bench``: where the pipeline spends its time, each figure next to its baseline in one process.
 
-1. Feature-expectation rollouts: a plain one-env loop against the project's estimator (lockstep envs with
-   batched inference, spread over worker processes).
+1. Feature-expectation rollouts: the raw env with random actions in one process per core (the ceiling),
+   a plain one-env loop and the project's estimator (lockstep envs with batched inference, spread over
+   worker processes), each as a fraction of the ceiling.
 2. Expert training: env steps and training seconds until deterministic success first reaches 0.95.
 3. The IRL loop: apprentice env steps and seconds until the mixture meets the quality bar, training every
    apprentice from scratch for its full budget against the run's own strategy (reused random episodes,
    warm starts, early stop).
+4. The whole pipeline of the run's config on a fresh folder: wall time and env steps per stage.
 """
 
 import dataclasses
+import multiprocessing
+import os
 import shutil
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from common.files import write_json
-from experts.envs import make_env
+from common.files import read_json, write_json
+from experts.envs import make_base_env, make_env
 from experts.policies import Saved, SB3Policy
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
@@ -29,10 +34,11 @@ from irl.pipeline.demos import run_demos
 from irl.pipeline.evaluate import mixture_episodes
 from irl.pipeline.expert import run_expert
 from irl.pipeline.features import run_features
-from irl.pipeline.freshness import Log
+from irl.pipeline.freshness import Log, stage_files
 from irl.pipeline.history import load_history
 from irl.pipeline.learn import run_learn
 from irl.pipeline.records import require
+from irl.pipeline.run import run_pipeline
 from irl.pipeline.rundir import RunPaths, prepare_run
 from irl.pipeline.wiring import agent_settings
 
@@ -54,10 +60,43 @@ FULL = BenchSizes(rollout_episodes=200, expert_check_every=1000, expert_max_step
 QUICK = BenchSizes(rollout_episodes=16, expert_check_every=100, expert_max_steps=200, check_episodes=8)
 
 
+def _raw_env_seconds(env_id: str, horizon: int, steps: int, seed: int) -> float:
+    """Seconds for ``steps`` steps of the bare panda-gym env with random actions (a reset every horizon)."""
+    env = make_base_env(env_id)
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for step in range(1, steps + 1):
+        env.step(env.action_space.sample())
+        if step % horizon == 0:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return elapsed
+
+
+def raw_env_ceiling(env_id: str, horizon: int, steps: int, processes: int) -> float:
+    """Env steps/s of the bare env, random actions, no policy, ``processes`` processes at once.
+
+    The most any rollout on this machine can do; each process counts only its stepping, not its start.
+    """
+    with ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("spawn")) as pool:
+        jobs = [pool.submit(_raw_env_seconds, env_id, horizon, steps, i) for i in range(processes)]
+        seconds = [job.result() for job in jobs]
+    return processes * steps / max(seconds)
+
+
 def bench_rollouts(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any]:
-    """Env steps/s of a one-env loop and of the project's estimator, same untrained TD3 policy."""
+    """Env steps/s of the raw env (one process per core), a one-env loop and the project's estimator.
+
+    The last two roll out the same untrained TD3 policy; every figure is also given as a fraction of
+    the raw env's ceiling measured in the same run.
+    """
     run = config.run
-    seeds = episode_seeds(Stream.EVALUATION, run.seed, sizes.rollout_episodes)
+    cores = len(os.sched_getaffinity(0))
+    episodes = sizes.rollout_episodes
+    ceiling = raw_env_ceiling(run.env_id, run.horizon, episodes * run.horizon // cores, cores)
+    seeds = episode_seeds(Stream.EVALUATION, run.seed, episodes)
     with tempfile.TemporaryDirectory() as tmp:
         settings = agent_settings(config.apprentice, config.features.gamma)
         model = build_model(
@@ -75,24 +114,32 @@ def bench_rollouts(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any
         baseline_s = time.perf_counter() - start
         env.close()
         with RolloutRunner(run.env_id, run.horizon, workers=config.compute.workers) as runner:
+            # Start every worker and load the model in it: a chunk per worker, twice over.
+            warm_up = seeds[: 2 * runner.n_envs * runner.workers]
             start = time.perf_counter()
-            runner.run(Saved(path), seeds[:1])  # start the workers and load the model once
+            runner.run(Saved(path), warm_up)
             startup_s = time.perf_counter() - start
+            runner.run(Saved(path), warm_up)
             start = time.perf_counter()
             runner.run(Saved(path), seeds)
             estimator_s = time.perf_counter() - start
     steps = len(seeds) * run.horizon
     result = {
         "episodes": len(seeds),
+        "ceiling_steps_per_s": ceiling,
+        "ceiling_processes": cores,
         "baseline_steps_per_s": steps / baseline_s,
         "estimator_steps_per_s": steps / estimator_s,
+        "baseline_of_ceiling": steps / baseline_s / ceiling,
+        "estimator_of_ceiling": steps / estimator_s / ceiling,
         "speedup": baseline_s / estimator_s,
         "estimator_startup_s": startup_s,
         "workers": config.compute.workers,
     }
     log(
-        f"bench rollouts: {result['speedup']:.2f}x ({result['estimator_steps_per_s']:.0f} vs "
-        f"{result['baseline_steps_per_s']:.0f} env steps/s)"
+        f"bench rollouts: {result['estimator_steps_per_s']:.0f} env steps/s, "
+        f"{result['estimator_of_ceiling']:.2f} of the raw env's {ceiling:.0f} ({cores} processes); "
+        f"one-env loop {result['baseline_steps_per_s']:.0f} ({result['speedup']:.2f}x)"
     )
     return result
 
@@ -233,6 +280,23 @@ def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, l
     return results
 
 
+def bench_pipeline(config_file: Path, log: Log) -> dict[str, Any]:
+    """The whole pipeline of ``config_file`` on a fresh run folder, in this process: its wall time and,
+    per stage, the seconds and env steps its stamp recorded (the rest is imports and bookkeeping)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        config, paths = prepare_run(Path(tmp) / "pipeline", config_file, [])
+        start = time.perf_counter()
+        run_pipeline(config, paths, False, lambda message: None)
+        total_s = time.perf_counter() - start
+        stages = {
+            stage: read_json(paths.stamp(stage), "stage stamp", stage)["cost"]
+            for stage in stage_files(config, paths)
+        }
+    parts = [f"{name} {cost['wall_s']:.1f} s / {cost['env_steps']} steps" for name, cost in stages.items()]
+    log(f"bench pipeline: {total_s:.1f} s; " + ", ".join(parts))
+    return {"wall_s": round(total_s, 2), "stages": stages}
+
+
 def run_bench(run_dir: Path, quick: bool, out: Path, log: Log) -> dict[str, Any]:
     """Run every benchmark, print the table and write it as JSON to ``out``.
 
@@ -259,6 +323,7 @@ def run_bench(run_dir: Path, quick: bool, out: Path, log: Log) -> dict[str, Any]
             "rollouts": bench_rollouts(config, sizes, log),
             "expert": [bench_expert(config, algo, sizes, log) for algo in ("td3", "ddpg")],
             "irl": bench_irl(config, paths, method, sizes, log),
+            "pipeline": bench_pipeline(paths.config, log),
         }
     write_json(out, results)
     print(format_table(results))
@@ -279,8 +344,14 @@ def format_table(results: dict[str, Any]) -> str:
     rows = [
         (
             "rollouts (env steps/s)",
-            f"{r['baseline_steps_per_s']:.0f} one-env loop",
+            f"{r['ceiling_steps_per_s']:.0f} raw env, random actions ({r['ceiling_processes']} processes)",
             f"{r['estimator_steps_per_s']:.0f} estimator ({r['workers']} workers)",
+            f"{r['estimator_of_ceiling']:.2f} of it",
+        ),
+        (
+            "rollouts (env steps/s)",
+            f"{r['baseline_steps_per_s']:.0f} one-env loop ({r['baseline_of_ceiling']:.2f} of the raw env)",
+            f"{r['estimator_steps_per_s']:.0f} estimator",
             f"{r['speedup']:.2f}x",
         ),
     ]
@@ -319,6 +390,12 @@ def format_table(results: dict[str, Any]) -> str:
             f"{irl['ratio_total_wall']:.2f}x",
         )
     )
+    pipeline = results["pipeline"]
+    for stage, cost in pipeline["stages"].items():
+        share = cost["wall_s"] / pipeline["wall_s"]
+        spent = f"{cost['wall_s']:.1f} s, {cost['env_steps']} env steps"
+        rows.append((f"pipeline: {stage}", "", spent, f"{share:.0%}"))
+    rows.append(("pipeline: all stages, one process", "", f"{pipeline['wall_s']:.1f} s", ""))
     header = ("measure", "baseline", "project", "ratio")
     widths = [max(len(str(row[i])) for row in [header, *rows]) for i in range(4)]
     lines = [" | ".join(str(c).ljust(widths[i]) for i, c in enumerate(row)) for row in [header, *rows]]

@@ -94,6 +94,16 @@ class ExpertConfig(AgentConfig):
     timesteps: int = _positive_int(5000, "env steps of training")
     gamma: float = _open_unit(0.95, "the expert's own discount for its true-reward training")
     eval_episodes: int = _positive_int(200, "deterministic evaluation episodes")
+    check_every: int = _non_negative(
+        1000,
+        "an integer",
+        "every this many env steps, score the expert deterministically on check_episodes episodes of its "
+        "own seeds and stop once its success reaches check_success (timesteps stays the cap); 0 = never",
+    )
+    check_episodes: int = _positive_int(30, "episodes of each periodic check")
+    check_success: float = _spec(
+        1.0, "a number in (0, 1]", lambda v: 0 < v <= 1, "success at a periodic check that ends training"
+    )
     scripted_gain: float = _positive(1.0, "gain of the scripted controller, in actions per 5 cm")
     style: str = _choice(
         "none",

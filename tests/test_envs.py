@@ -83,3 +83,14 @@ def test_worker_processes_give_the_same_episodes(tmp_path):
 def test_unknown_env_id_is_a_user_error():
     with pytest.raises(UserError, match="unknown env id"):
         make_env("PandaFly-v9", horizon=50, stream=Stream.EVALUATION, seed=0)
+
+
+def test_env_steps_are_counted_in_this_process_and_in_rollout_workers():
+    from experts.envs import env_steps
+
+    seeds = episode_seeds(Stream.EVALUATION, 0, 5)
+    for workers in (1, 2):
+        with RolloutRunner("PandaReach-v3", 10, n_envs=2, workers=workers) as runner:
+            before = env_steps()
+            runner.run(Scripted(), seeds)
+            assert env_steps() - before == 5 * 10

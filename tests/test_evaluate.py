@@ -43,3 +43,19 @@ def test_models_with_equal_networks_have_one_behaviour_digest(tmp_path):
     assert behaviour_digest(tmp_path / "a.zip") != behaviour_digest(tmp_path / "c.zip")
     (tmp_path / "bad.zip").write_bytes(b"not a zip")
     assert behaviour_digest(tmp_path / "bad.zip") is None and behaviour_digest(tmp_path / "none.zip") is None
+
+
+def test_evaluate_takes_the_expert_stages_episodes_only_where_they_cover_its_seeds(tmp_path):
+    from experts.episodes import save_episodes
+    from irl.pipeline.evaluate import _stored_expert_episodes
+    from irl.pipeline.rundir import RunPaths
+
+    paths = RunPaths(tmp_path)
+    paths.expert_episodes.parent.mkdir()
+    seeds = episode_seeds(Stream.EVALUATION, 0, 6)
+    with RolloutRunner("PandaReach-v3", 5, n_envs=3) as runner:
+        save_episodes(paths.expert_episodes, runner.run(Scripted(), seeds))
+    fewer = _stored_expert_episodes(paths, seeds[:4])
+    assert fewer is not None and np.array_equal(fewer.seeds, seeds[:4])  # a prefix: the first episodes
+    assert _stored_expert_episodes(paths, episode_seeds(Stream.EVALUATION, 0, 8)) is None  # too few
+    assert _stored_expert_episodes(paths, episode_seeds(Stream.EVALUATION, 1, 4)) is None  # other seeds

@@ -101,3 +101,9 @@ def test_a_config_error_answers_before_torch_sb3_or_matplotlib_load(tmp_path):
     )
     loaded = _loaded_after(code)
     assert {"torch", "stable_baselines3", "matplotlib", "pybullet", "cvxpy"} & loaded == set()
+
+
+def test_stages_that_only_read_files_load_no_simulator_and_no_solver():
+    """features, task-only without a style and report start in a fraction of a second (issue 13)."""
+    loaded = _loaded_after("import irl.pipeline.features, irl.pipeline.task_only, irl.report.stage")
+    assert {"torch", "stable_baselines3", "pybullet", "cvxpy"} & loaded == set()

@@ -12,6 +12,7 @@ from irl.cli import main
 ARTIFACTS = [
     "config.toml",
     "expert/metrics.json",
+    "expert/evaluation_episodes.npz",
     "demos.npz",
     "expert_features.json",
     "irl/max-margin/history.json",
@@ -63,6 +64,12 @@ def test_artifacts_are_consistent(smoke_run):
     policies = evaluation["policies"]
     assert {"expert", "random", "max-margin/mixture", "projection/apprentice_2"} <= set(policies)
     assert policies["expert"]["success_rate"] >= 0.95  # the scripted expert
+    # The expert stage scored it on the evaluation seeds; evaluate took those episodes as its row.
+    expert = json.loads((smoke_run / "expert/metrics.json").read_text())
+    assert (expert["success_rate"], expert["mean_return"]) == (
+        policies["expert"]["success_rate"],
+        policies["expert"]["mean_return"],
+    )
     assert policies["expert"]["normalised_success_rate"] == pytest.approx(1.0)
     assert policies["random"]["normalised_mean_return"] == pytest.approx(0.0)
     for entry in policies.values():

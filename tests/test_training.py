@@ -7,7 +7,7 @@ import torch
 from common.errors import UserError
 from experts.policies import SB3Policy
 from experts.seeding import Stream
-from experts.training import AgentSettings, EarlyStop, load_model, save_model, train
+from experts.training import AgentSettings, EarlyStop, PeriodicCheck, load_model, save_model, train
 from features import get_feature_map
 from tests.conftest import TINY, sampled_rewards
 
@@ -94,9 +94,43 @@ def test_early_stop_that_never_accepts_trains_the_full_budget():
     assert not metrics["stopped_early"] and metrics["timesteps"] == 300
 
 
+def test_a_periodic_check_scores_every_so_many_steps_and_ends_training_at_its_target():
+    scored = []
+
+    def score(model):
+        scored.append(model.num_timesteps)
+        return 0.5 if len(scored) < 3 else 1.0
+
+    settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 300})
+    check = PeriodicCheck(60, score, 1.0)
+    _, metrics = train(settings, "PandaReach-v3", 50, 0, Stream.EXPERT_TRAIN, check=check)
+    assert scored == [60, 120, 180] and metrics["timesteps"] == 180 and metrics["stopped_early"]
+    assert [c["score"] for c in metrics["checks"]] == [0.5, 0.5, 1.0]
+    _, metrics = train(
+        settings, "PandaReach-v3", 50, 0, Stream.EXPERT_TRAIN, check=PeriodicCheck(100, lambda m: 0.0, 1.0)
+    )
+    assert metrics["timesteps"] == 300 and not metrics["stopped_early"]  # the budget is the cap
+    assert [c["timesteps"] for c in metrics["checks"]] == [100, 200, 300]
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddpg"])
+def test_the_lean_policy_call_acts_exactly_as_sb3_predict(algo):
+    from experts.training import build_model, training_env
+
+    env = training_env("PandaReach-v3", 50, Stream.APPRENTICE_TRAIN, 0)
+    model = build_model(AgentSettings(algo=algo, **TINY), env, seed=0)
+    rng = np.random.default_rng(0)
+    obs = {
+        key: rng.normal(size=(8, dim)).astype(np.float32)
+        for key, dim in (("observation", 6), ("achieved_goal", 3), ("desired_goal", 3))
+    }
+    np.testing.assert_array_equal(SB3Policy(model)(obs), model.predict(obs, deterministic=True)[0])
+
+
 def test_replayed_episodes_start_the_buffer_with_rewards_under_the_learned_reward(tmp_path):
+    from experts.episodes import load_episodes, save_episodes
     from experts.policies import Random
-    from experts.rollouts import RolloutRunner, load_episodes, save_episodes
+    from experts.rollouts import RolloutRunner
 
     with RolloutRunner("PandaReach-v3", 50, n_envs=4) as runner:
         episodes = runner.run(Random((0,)), np.arange(4))
@@ -121,7 +155,7 @@ def test_replayed_episodes_start_the_buffer_with_rewards_under_the_learned_rewar
 
 
 def test_a_damaged_episodes_file_is_a_user_error(tmp_path):
-    from experts.rollouts import load_episodes
+    from experts.episodes import load_episodes
 
     (tmp_path / "bad.npz").write_bytes(b"nope")
     with pytest.raises(UserError, match="cannot be read .*; rerun it"):

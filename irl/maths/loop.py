@@ -5,12 +5,13 @@ MDP and the CLI runs it on the Panda arm.
 """
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 
 from common.errors import NumericalError
+from irl.maths.iteration import Iteration
 from irl.maths.max_margin import max_margin_weights
 from irl.maths.methods import METHODS, Method
 from irl.maths.projection import projection_weights
@@ -19,27 +20,6 @@ WEIGHT_RULES: dict[str, Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, flo
     "max-margin": max_margin_weights,
     "projection": projection_weights,
 }
-
-
-@dataclass(frozen=True)
-class Iteration:
-    """Policy pi^(i) of the loop.
-
-    Attributes:
-        index: i; 0 is the uniformly random policy, i >= 1 the apprentices.
-        w: shape (k,), the weights w^(i) pi^(i) was trained on; None for i = 0.
-        t: the margin t^(i) computed when w^(i) was chosen; None for i = 0.
-        mu: shape (k,), the estimated feature expectations of pi^(i).
-        mu_stderr: shape (k,), their standard errors.
-        metrics: what the training step reported (env steps, wall seconds, ...).
-    """
-
-    index: int
-    w: np.ndarray | None
-    t: float | None
-    mu: np.ndarray
-    mu_stderr: np.ndarray
-    metrics: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,9 @@ import numpy as np
 
 from common.errors import UserError
 from common.files import read_json, write_json, write_npz
+from experts.episodes import Episodes, load_episodes
 from experts.policies import PolicySpec, Random, Saved, behaviour_digest
-from experts.rollouts import Episodes, RolloutRunner
+from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, stream_rng
 from features import FeatureMap, estimate_feature_expectations
 from features.styles import Style
@@ -152,6 +153,17 @@ def _score_method(
     )
 
 
+def _stored_expert_episodes(paths: RunPaths, seeds: np.ndarray) -> Episodes | None:
+    """The expert stage's own evaluation episodes where they cover ``seeds`` (the first of them), else None.
+
+    A deterministic expert plays the same episode on the same seed: rolling it out again would repeat them.
+    """
+    stored = load_episodes(paths.expert_episodes, "rerun `irl expert --force`")
+    if len(stored) < len(seeds) or not np.array_equal(stored.seeds[: len(seeds)], seeds):
+        return None
+    return stored.take(slice(0, len(seeds)))
+
+
 def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     """Score expert, random, every apprentice and each mixture into ``evaluation.json``."""
     methods = list(config.irl.methods)
@@ -170,7 +182,9 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
     seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
     board = Scoreboard(feature_map, config.features.gamma, mu_expert, config.run_style, log)
     with rollout_runner(config) as runner:
-        expert_episodes = runner.run(expert_policy(config, paths), seeds)
+        expert_episodes = _stored_expert_episodes(paths, seeds)
+        if expert_episodes is None:
+            expert_episodes = runner.run(expert_policy(config, paths), seeds)
         board.add("expert", "expert", expert_episodes, expert_metrics.get("timesteps", 0))
         board.add("random", "random", runner.run(Random((run.seed, Stream.EVALUATION)), seeds), 0)
         if config.run_style.active:

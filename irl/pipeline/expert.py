@@ -1,12 +1,16 @@
 """The expert stage: train (or script) the demonstrator and score it on the true task."""
 
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 from common.files import write_json
+from experts.episodes import save_episodes
 from experts.policies import PolicySpec, Saved, Scripted
+from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
-from experts.training import save_model, train
+from experts.training import PeriodicCheck, save_model, train
 from features import LinearReward
 from irl.config import Config
 from irl.maths.stats import summarise_true_task
@@ -26,6 +30,21 @@ def true_reward(config: Config) -> LinearReward | None:
     return LinearReward(feature_map, w_star, -c)
 
 
+def periodic_check(config: Config, runner: RolloutRunner, scratch: Path) -> PeriodicCheck | None:
+    """The expert's stopping rule: deterministic success on [expert] check_episodes seeds of its own
+    stream (disjoint from the evaluation's), every check_every env steps."""
+    cfg = config.expert
+    if cfg.check_every == 0:
+        return None
+    seeds = episode_seeds(Stream.EXPERT_EVAL, config.run.seed, cfg.check_episodes)
+
+    def success(model: Any) -> float:  # an SB3 model
+        save_model(model, scratch)
+        return float(runner.run(Saved(scratch), seeds).final_success.mean())
+
+    return PeriodicCheck(cfg.check_every, success, cfg.check_success)
+
+
 def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     """Train (or script) the expert and score it on [expert].eval_episodes deterministic episodes.
 
@@ -39,25 +58,28 @@ def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     policy: PolicySpec
     train_metrics: dict[str, Any]
     reward = true_reward(config)
-    if cfg.algo == "scripted":
-        policy, train_metrics = Scripted(cfg.scripted_gain, style), {"algo": "scripted", "timesteps": 0}
-        paths.expert_model.unlink(missing_ok=True)
-    else:
-        on = "the task reward" if reward is None else f"task reward + {style.name} style cost"
-        log(f"expert: training {cfg.algo.upper()} + HER on {on} for {cfg.timesteps} env steps")
-        model, train_metrics = train(
-            agent_settings(cfg, cfg.gamma),
-            run.env_id,
-            run.horizon,
-            run.seed,
-            Stream.EXPERT_TRAIN,
-            reward_fn=reward,
-            goal_ok=goal_filter(config),
-        )
-        save_model(model, paths.expert_model)
-        policy = Saved(paths.expert_model)
-    with rollout_runner(config) as runner:
-        episodes = runner.run(policy, episode_seeds(Stream.EXPERT_EVAL, run.seed, cfg.eval_episodes))
+    with rollout_runner(config) as runner, tempfile.TemporaryDirectory() as tmp:
+        if cfg.algo == "scripted":
+            policy, train_metrics = Scripted(cfg.scripted_gain, style), {"algo": "scripted", "timesteps": 0}
+            paths.expert_model.unlink(missing_ok=True)
+        else:
+            on = "the task reward" if reward is None else f"task reward + {style.name} style cost"
+            log(f"expert: training {cfg.algo.upper()} + HER on {on}, at most {cfg.timesteps} env steps")
+            model, train_metrics = train(
+                agent_settings(cfg, cfg.gamma),
+                run.env_id,
+                run.horizon,
+                run.seed,
+                Stream.EXPERT_TRAIN,
+                reward_fn=reward,
+                goal_ok=goal_filter(config),
+                check=periodic_check(config, runner, Path(tmp) / "check.zip"),
+            )
+            save_model(model, paths.expert_model)
+            policy = Saved(paths.expert_model)
+        # On the evaluation seeds, so that the evaluate stage's expert row is these very episodes.
+        episodes = runner.run(policy, episode_seeds(Stream.EVALUATION, run.seed, cfg.eval_episodes))
+    save_episodes(paths.expert_episodes, episodes)
     summary = summarise_true_task(episodes.final_success, episodes.returns)
     style_entry: dict[str, Any] = {}
     if reward is not None:

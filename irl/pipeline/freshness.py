@@ -6,6 +6,7 @@ its outputs exist and both sets of digests still match. A timestamp can lie (a c
 file restored from a backup, a stage rerun that wrote the same bytes); a digest cannot.
 """
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,6 +14,7 @@ from typing import Any
 
 from common.errors import UserError
 from common.files import file_digest, read_json, write_json
+from experts.envs import env_steps
 from irl.config import Config
 from irl.pipeline.rundir import RunPaths
 
@@ -31,7 +33,9 @@ class StageFiles:
 def stage_files(config: Config, paths: RunPaths) -> dict[str, StageFiles]:
     """The inputs and outputs of every stage of ``config``, in pipeline order."""
     histories = tuple(paths.history(m) for m in config.irl.methods)
-    expert = (paths.expert_metrics,) + (() if config.expert.algo == "scripted" else (paths.expert_model,))
+    expert = (paths.expert_metrics, paths.expert_episodes) + (
+        () if config.expert.algo == "scripted" else (paths.expert_model,)
+    )
     task_only = (paths.task_only_metrics,) + ((paths.task_only_model,) if config.run_style.active else ())
     return {
         "expert": StageFiles((paths.params("expert"),), expert),
@@ -79,14 +83,16 @@ class StageStamp:
         self.stage, self.paths = stage, paths
         self.files = stage_files(config, paths)[stage]
         self.inputs = digests(self.files.inputs, paths.root)
+        self._started, self._steps_before = time.perf_counter(), env_steps()
 
     def state(self) -> str:
         """The stage's state: missing, up to date, or stale (inputs or outputs changed)."""
         if not all(p.exists() for p in self.files.outputs):
             return "missing"
         current = {"inputs": self.inputs, "outputs": digests(self.files.outputs, self.paths.root)}
-        recorded = read_record(self.paths.stamp(self.stage))
-        return "up to date" if recorded == current else "stale (inputs or outputs changed)"
+        recorded = read_record(self.paths.stamp(self.stage)) or {}
+        fresh = all(recorded.get(key) == value for key, value in current.items())
+        return "up to date" if fresh else "stale (inputs or outputs changed)"
 
     def skip(self, force: bool, log: Log) -> bool:
         """True (after saying so) when the stage need not run."""
@@ -96,9 +102,14 @@ class StageStamp:
         return True
 
     def record(self) -> None:
-        """Mark the stage finished from the inputs seen at the start and the outputs now on disk."""
+        """Mark the stage finished from the inputs seen at the start and the outputs now on disk, with
+        the seconds and env steps it took since the stamp was made (``irl bench`` reads them)."""
         outputs = digests(self.files.outputs, self.paths.root)
-        write_json(self.paths.stamp(self.stage), {"inputs": self.inputs, "outputs": outputs})
+        cost = {
+            "wall_s": round(time.perf_counter() - self._started, 3),
+            "env_steps": env_steps() - self._steps_before,
+        }
+        write_json(self.paths.stamp(self.stage), {"inputs": self.inputs, "outputs": outputs, "cost": cost})
 
 
 def stage_status(config: Config, paths: RunPaths) -> dict[str, str]:

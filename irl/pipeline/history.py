@@ -10,7 +10,7 @@ import numpy as np
 
 from common.errors import UserError
 from common.files import read_json, write_json
-from irl.maths.loop import Iteration
+from irl.maths.iteration import Iteration
 
 ITERATION_DIR = re.compile(r"iter_(\d{3})")
 

@@ -29,13 +29,14 @@ from common.files import (
     write_json,
     write_npz,
 )
+from experts.episodes import Episodes, load_episodes
 from experts.policies import PolicySpec, Random, Saved, behaviour_digest
-from experts.rollouts import Episodes, load_episodes
 from experts.seeding import Stream, episode_seeds
 from experts.training import EarlyStop, save_model, train
 from features import LinearReward, estimate_feature_expectations
 from irl.config import Config
-from irl.maths.loop import Iteration, LoopResult, run_irl
+from irl.maths.iteration import Iteration
+from irl.maths.loop import LoopResult, run_irl
 from irl.maths.methods import Method
 from irl.maths.mixture import mixture_weights
 from irl.maths.style import cosine_similarity, epic_distance, reference_states

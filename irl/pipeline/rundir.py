@@ -47,6 +47,11 @@ class RunPaths:
         return self.root / "expert" / "metrics.json"
 
     @property
+    def expert_episodes(self) -> Path:
+        """The expert's evaluation episodes, on the evaluation seeds: evaluate's expert row reads them."""
+        return self.root / "expert" / "evaluation_episodes.npz"
+
+    @property
     def task_only_model(self) -> Path:
         return self.root / "task_only" / "model.zip"
 

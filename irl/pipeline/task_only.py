@@ -5,7 +5,6 @@ import time
 
 from common.files import write_json
 from experts.seeding import Stream
-from experts.training import save_model, train
 from irl.config import Config
 from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.rundir import RunPaths
@@ -27,6 +26,8 @@ def run_task_only(config: Config, paths: RunPaths, force: bool, log: Log) -> Non
         stamp.record()
         log("task-only: no style, so the expert itself is the task-only agent; nothing to train")
         return
+    from experts.training import save_model, train  # the simulator, only where there is training to do
+
     run, settings = config.run, agent_settings(config.apprentice, config.features.gamma)
     log(f"task-only: training {settings.algo.upper()} + HER on the task reward ({settings.timesteps} steps)")
     start = time.perf_counter()

@@ -1,18 +1,29 @@
-"""The simulator layer built from the config: learner settings, rollout runners, the expert policy."""
+"""The simulator layer built from the config: learner settings, rollout runners, the expert policy.
+
+The simulator's modules (torch, SB3, panda-gym: about a second to import) are imported by the functions
+that need them, so a stage that only reads files (features, report) starts without them.
+"""
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from common.files import read_json
-from experts.envs import GoalFilter
-from experts.policies import PolicySpec, Saved, Scripted
-from experts.rollouts import Episodes, RolloutRunner
-from experts.training import AgentSettings
+from experts.episodes import Episodes
 from features import FeatureMap, get_feature_map
 from irl.config import AgentConfig, Config
 from irl.pipeline.rundir import RunPaths
 
+if TYPE_CHECKING:
+    from experts.envs import GoalFilter
+    from experts.policies import PolicySpec
+    from experts.rollouts import RolloutRunner
+    from experts.training import AgentSettings
 
-def agent_settings(section: AgentConfig, gamma: float) -> AgentSettings:
+
+def agent_settings(section: AgentConfig, gamma: float) -> "AgentSettings":
+    from experts.training import AgentSettings
+
     return AgentSettings(
         algo=section.algo,
         timesteps=section.timesteps,
@@ -35,20 +46,24 @@ def feature_map_of(config: Config) -> FeatureMap:
     return get_feature_map(config.features.map, config.style.geometry())
 
 
-def goal_filter(config: Config) -> GoalFilter | None:
+def goal_filter(config: Config) -> "GoalFilter | None":
     """The goals every env of the run may draw: those its style can be kept for (all without one)."""
     style = config.run_style
     return style.goal_ok if style.active else None
 
 
-def rollout_runner(config: Config) -> RolloutRunner:
+def rollout_runner(config: Config) -> "RolloutRunner":
+    from experts.rollouts import RolloutRunner
+
     return RolloutRunner(
         config.run.env_id, config.run.horizon, workers=config.compute.workers, goal_ok=goal_filter(config)
     )
 
 
-def expert_policy(config: Config, paths: RunPaths) -> PolicySpec:
+def expert_policy(config: Config, paths: RunPaths) -> "PolicySpec":
     """The expert as a policy spec: the scripted controller (with the run's style) or the SB3 model."""
+    from experts.policies import Saved, Scripted
+
     metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
     if metrics.get("algo") == "scripted":
         return Scripted(config.expert.scripted_gain, config.run_style)
