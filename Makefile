@@ -2,6 +2,8 @@
 # upstream artifact and the stage's own parameter file (runs/<name>/params/<stage>.toml), which
 # `irl configure` rewrites only when that stage's config sections change. Make decides by mtime when
 # to ask; the command itself decides by content (runs/<name>/stamps/) whether there is work to do.
+# `make run` is `irl pipeline`: the same stages and the same skipping, in one process whose rollout
+# workers start once (starting torch, the simulator and the workers nine times cost about 20 s).
 SHELL := bash
 .SHELLFLAGS := -eu -o pipefail -c
 .DELETE_ON_ERROR:
@@ -43,9 +45,9 @@ $(INSTALLED): pyproject.toml
 $(PARAMS) &: $(CONFIG) | $(INSTALLED)
 	@$(IRL) configure --config $(CONFIG) --run-dir $(RUN)
 
-## run      : the whole pipeline on CONFIG into RUN, rebuilding only what is stale
-run: $(REPORT)
-	@$(IRL) status --run-dir $(RUN)
+## run      : the whole pipeline on CONFIG into RUN, rebuilding only what is stale (one process)
+run: $(PARAMS)
+	$(IRL) pipeline --run-dir $(RUN)
 
 ## expert   : train (or script) the expert -> RUN/expert/
 expert: $(EXPERT)

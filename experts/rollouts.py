@@ -1,6 +1,8 @@
 """Rolling policies out for exactly T steps on chosen reset seeds, many envs in lockstep."""
 
+import atexit
 import multiprocessing
+import os
 import sys
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -60,6 +62,9 @@ _WORKER: _LockstepEnvs | None = None
 
 def _start_worker(env_id: str, horizon: int, n_envs: int, goal_ok: GoalFilter | None) -> None:
     global _WORKER
+    # A worker's results are written to its pipe as each chunk ends; at exit nothing is left to keep,
+    # so skip the interpreter's teardown of torch and the simulator (about a second per stage).
+    atexit.register(os._exit, 0)
     torch.set_num_threads(1)
     _WORKER = _LockstepEnvs(env_id, horizon, n_envs, goal_ok)
 
@@ -79,14 +84,21 @@ class RolloutRunner:
     Episodes are cut into chunks of ``n_envs``; each chunk runs in lockstep on ``n_envs`` envs with one
     batched policy call per step. With ``workers > 1`` the chunks are spread over that many processes,
     each with its own envs. Results depend only on the seeds and the policy, not on ``workers``.
-    With ``goal_ok`` (picklable) the envs draw only the goals it accepts.
+    With ``goal_ok`` (picklable) the envs draw only the goals it accepts. A ``shared`` runner serves
+    several users in turn: leaving a ``with`` block keeps its workers, and its owner calls ``close``.
     """
 
     def __init__(
-        self, env_id: str, horizon: int, n_envs: int = 8, workers: int = 1, goal_ok: GoalFilter | None = None
+        self,
+        env_id: str,
+        horizon: int,
+        n_envs: int = 8,
+        workers: int = 1,
+        goal_ok: GoalFilter | None = None,
+        shared: bool = False,
     ) -> None:
         self.env_id, self.horizon, self.n_envs, self.workers = env_id, horizon, n_envs, workers
-        self.goal_ok = goal_ok
+        self.goal_ok, self.shared = goal_ok, shared
         self._local: _LockstepEnvs | None = None
         self._pool: ProcessPoolExecutor | None = None
 
@@ -98,18 +110,18 @@ class RolloutRunner:
         self._local = self._pool = None
 
     def __enter__(self) -> "RolloutRunner":
-        self.start()
         return self
 
     def start(self) -> None:
-        """Start the worker processes now, without waiting for them: they import the simulator and build
-        their envs while the caller does other work (trains, loads files) before its first rollout."""
+        """Start the worker processes now, without waiting for them (else the first rollout starts them):
+        they import the simulator and build their envs while the caller does other work (trains)."""
         if self.workers > 1:
             for _ in range(self.workers):
                 self._worker_pool().submit(_worker_ready)
 
     def __exit__(self, *exc: object) -> None:
-        self.close()
+        if not self.shared:
+            self.close()
 
     def run(self, spec: PolicySpec, seeds: np.ndarray) -> Episodes:
         """Roll the policy ``spec`` describes out once per reset seed in ``seeds``.

@@ -126,11 +126,13 @@ def run(args: argparse.Namespace) -> None:
         for stage, state in stage_status(config, paths).items():
             _log(f"{stage}: {state}")
         return None
-    from irl.pipeline.run import STAGES, run_stage
+    from irl.pipeline.run import run_pipeline, run_stage
 
+    if args.stage == "pipeline":
+        run_pipeline(config, paths, args.force, _log)
+        return None
     options = {"methods": [args.method]} if getattr(args, "method", None) else {}
-    for stage in STAGES if args.stage == "pipeline" else (args.stage,):
-        run_stage(stage, config, paths, args.force, _log, **options)  # only `learn` has --method
+    run_stage(args.stage, config, paths, args.force, _log, **options)  # only `learn` has --method
 
 
 class _Terminated(KeyboardInterrupt):

@@ -2,12 +2,15 @@
 
 import json
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
 from experts.demos import load_demos
 from irl.cli import main
+from tests.conftest import ROOT
 
 ARTIFACTS = [
     "config.toml",
@@ -104,6 +107,13 @@ def test_rerun_is_a_no_op_and_an_irl_edit_reruns_only_what_follows(smoke_run, ca
         "report",
     ):
         assert f"{stage}: up to date" in err
+    # With nothing to do, no stage module is imported: the no-op rerun loads neither torch nor a solver.
+    probe = (
+        f"from irl.cli import main; assert main(['pipeline', '--run-dir', {str(smoke_run)!r}]) == 0\n"
+        "import sys; print(sorted({'torch', 'cvxpy', 'pybullet', 'matplotlib'} & set(sys.modules)))"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert done.stdout.strip() == "[]"
     before = {a: (smoke_run / a).stat().st_mtime_ns for a in ARTIFACTS}
     assert main(["pipeline", "--run-dir", str(smoke_run), "--set", "irl.max_iterations=1"]) == 0
     changed = {

@@ -36,6 +36,7 @@ def periodic_check(config: Config, runner: RolloutRunner, scratch: Path) -> Peri
     cfg = config.expert
     if cfg.check_every == 0:
         return None
+    runner.start()  # the workers get ready while the first check_every steps train
     seeds = episode_seeds(Stream.EXPERT_EVAL, config.run.seed, cfg.check_episodes)
 
     def success(model: Any) -> float:  # an SB3 model

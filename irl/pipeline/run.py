@@ -4,7 +4,7 @@ import importlib
 from typing import Any
 
 from irl.config import Config
-from irl.pipeline.freshness import Log
+from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.rundir import RunPaths
 
 #: Each stage's module and function, in pipeline order.
@@ -20,12 +20,26 @@ STAGES: dict[str, tuple[str, str]] = {
 
 
 def run_stage(stage: str, config: Config, paths: RunPaths, force: bool, log: Log, **options: Any) -> None:
-    """Run one stage (skipped by its own freshness rule unless ``force``)."""
+    """Run one stage (skipped by its own freshness rule unless ``force``).
+
+    The rule is first applied here, so a stage with nothing to do answers before its module (torch, the
+    simulator, a solver) is imported; the stage applies it again itself.
+    """
+    methods = options.get("methods") or config.irl.methods
+    names = [f"learn {m}" for m in methods] if stage == "learn" else [stage]
+    stamps = [StageStamp(name, config, paths) for name in names]
+    if not force and all(stamp.state() == "up to date" for stamp in stamps):
+        for stamp in stamps:
+            stamp.skip(force, log)
+        return
     module, function = STAGES[stage]
     getattr(importlib.import_module(module), function)(config, paths, force, log, **options)
 
 
 def run_pipeline(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
-    """Every stage in order; those already up to date are skipped."""
-    for stage in STAGES:
-        run_stage(stage, config, paths, force, log)
+    """Every stage in order, on one pool of rollout workers; those already up to date are skipped."""
+    from irl.pipeline.wiring import one_rollout_pool
+
+    with one_rollout_pool():
+        for stage in STAGES:
+            run_stage(stage, config, paths, force, log)

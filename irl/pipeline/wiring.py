@@ -4,6 +4,8 @@ The simulator's modules (torch, SB3, panda-gym: about a second to import) are im
 that need them, so a stage that only reads files (features, report) starts without them.
 """
 
+import contextlib
+from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -53,11 +55,43 @@ def goal_filter(config: Config) -> "GoalFilter | None":
 
 
 def rollout_runner(config: Config) -> "RolloutRunner":
+    """The run's rollout runner; inside :func:`one_rollout_pool`, the one that block keeps open."""
     from experts.rollouts import RolloutRunner
 
-    return RolloutRunner(
-        config.run.env_id, config.run.horizon, workers=config.compute.workers, goal_ok=goal_filter(config)
+    if _shared.active and _shared.runner is not None:
+        return _shared.runner
+    runner = RolloutRunner(
+        config.run.env_id,
+        config.run.horizon,
+        workers=config.compute.workers,
+        goal_ok=goal_filter(config),
+        shared=_shared.active,
     )
+    if _shared.active:
+        _shared.runner = runner
+    return runner
+
+
+class _SharedRunner:
+    active = False
+    runner: "RolloutRunner | None" = None
+
+
+_shared = _SharedRunner()
+
+
+@contextlib.contextmanager
+def one_rollout_pool() -> Iterator[None]:
+    """Every stage run inside this block rolls out on one runner (made by the first that needs one):
+    its worker processes start once (importing the simulator, building envs: seconds) instead of once
+    per stage. All those stages must be of one run's config."""
+    _shared.active = True
+    try:
+        yield
+    finally:
+        if _shared.runner is not None:
+            _shared.runner.close()
+        _shared.active, _shared.runner = False, None
 
 
 def expert_policy(config: Config, paths: RunPaths) -> "PolicySpec":
