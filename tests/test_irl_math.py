@@ -5,6 +5,7 @@ import pytest
 from common.errors import SolverError
 from irl.maths.max_margin import max_margin_weights
 from irl.maths.mixture import mixture_weights
+from irl.maths.mwal import mwal_beta, mwal_weights, oriented
 from irl.maths.projection import projected_mu_bar, projection_weights
 from irl.maths.solver import solve
 
@@ -94,6 +95,39 @@ def test_projection_ignores_a_repeated_point():
 def test_inputs_are_validated(fn, mu_expert, mus):
     with pytest.raises(ValueError):
         fn(mu_expert, mus)
+
+
+def test_mwal_update_by_hand():
+    """Syed & Schapire's update written out for k = 2 features (4 with their complements), T = 4."""
+    mu_expert = np.array([0.8, 0.1])
+    mus = np.array([[0.2, 0.3], [0.6, 0.2]])  # mu^(0) (round 0), then apprentice 1
+    beta = 1 / (1 + np.sqrt(2 * np.log(4) / 4))
+    assert mwal_beta(4, 4) == pytest.approx(beta) == pytest.approx(0.5456863298432674)
+    # Oriented mu (phi, 1 - phi): expert (0.8, 0.1, 0.2, 0.9); G = (mu - mu_E + 1) / 2 per round:
+    g0 = np.array([0.2, 0.6, 0.8, 0.4])  # from (0.2, 0.3, 0.8, 0.7)
+    g1 = np.array([0.4, 0.55, 0.6, 0.45])  # from (0.6, 0.2, 0.4, 0.8)
+    weights = np.ones(4) * beta**g0 * beta**g1
+    weights /= weights.sum()
+    np.testing.assert_allclose(
+        weights, [0.3132722288032543, 0.22451253199733487, 0.19296402807310603, 0.2692512111263048]
+    )
+    w, t = mwal_weights(mu_expert, mus, rounds=4)
+    np.testing.assert_allclose(w, [weights[0] - weights[2], weights[1] - weights[3]])
+    np.testing.assert_allclose(w, [0.12030820073014825, -0.04473867912896992])
+    assert t == pytest.approx(0.2)  # max |mu_E - mean of the apprentices| = |0.8 - 0.6|
+    # Before any apprentice, t is measured on mu^(0) and w comes from round 0 alone.
+    w0, t0 = mwal_weights(mu_expert, mus[:1], rounds=4)
+    assert t0 == pytest.approx(0.6) and w0[0] > 0 > w0[1]
+
+
+def test_mwal_pairs_each_feature_with_its_complement_over_a_finite_horizon():
+    gamma, horizon = 0.95, 50
+    mass = 1 - gamma**horizon  # mu of the constant feature 1 over 50 steps
+    np.testing.assert_allclose(oriented(np.array([0.3, 0.0]), mass), [0.3, 0.0, mass - 0.3, mass])
+    # The expert's own mu gives every oriented component the same G = 1/2: weights stay uniform, w = 0.
+    w, t = mwal_weights(np.array([0.4, 0.2]), np.array([[0.4, 0.2], [0.4, 0.2]]), 5, mass)
+    np.testing.assert_allclose(w, 0.0, atol=1e-12)
+    assert t == 0.0
 
 
 def test_solver_failure_is_a_clear_error():

@@ -76,7 +76,7 @@ def _tabular_steps():
     return train, estimate
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", ["max-margin", "projection"])
 def test_loop_recovers_the_expert_on_a_gridworld(method):
     train, estimate = _tabular_steps()
     result = run_irl(
@@ -96,6 +96,34 @@ def test_loop_recovers_the_expert_on_a_gridworld(method):
     ts = [it.t for it in result.iterations[1:]] + [result.final_t]
     if method == "max-margin":
         assert all(b <= a + 1e-7 for a, b in zip(ts, ts[1:], strict=False))
+
+
+def value(mu, w=TRUE_W):
+    return float(w @ mu)
+
+
+def test_mwal_uniform_mixture_is_nearly_as_good_as_the_expert_on_a_gridworld():
+    """MWAL's guarantee (Syed & Schapire 2007, Thm. 2): the uniform mixture of its T best responses
+    does about as well as the expert under every reward on the simplex of paired features, the true
+    reward included, with a gap that shrinks like sqrt(ln k / T)."""
+    gaps, ts = {}, {}
+    for rounds in (5, 40):
+        train, estimate = _tabular_steps()
+        result = run_irl(
+            method="mwal",
+            mu_expert=MU_EXPERT,
+            train_apprentice=train,
+            estimate_mu=estimate,
+            epsilon=1e-9,
+            max_iterations=rounds,
+        )
+        assert result.stop_reason == "max_iterations" and len(result.iterations) == rounds + 1
+        mu_mix = np.stack([it.mu for it in result.iterations[1:]]).mean(axis=0)
+        assert result.final_t == pytest.approx(np.abs(MU_EXPERT - mu_mix).max())
+        gaps[rounds], ts[rounds] = value(MU_EXPERT) - value(mu_mix), result.final_t
+    random_gap = value(MU_EXPERT) - value(mu_of(RANDOM_MATRIX))
+    assert max(gaps.values()) <= 0.05 * random_gap  # as good as the expert under the true reward
+    assert ts[40] < ts[5] and ts[40] <= 0.01  # and closer in every component with more rounds
 
 
 @pytest.mark.parametrize("method", METHODS)

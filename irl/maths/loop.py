@@ -1,4 +1,5 @@
-"""The apprenticeship-learning loop of Abbeel & Ng (2004), over abstract training and estimation steps.
+"""The apprenticeship-learning loop of Abbeel & Ng (2004), over abstract training and estimation steps;
+MWAL (Syed & Schapire 2007) runs in the same loop with its own weight rule.
 
 The loop knows nothing of simulators or SB3: it is handed two callables, so tests run it on a tabular
 MDP and the CLI runs it on the Panda arm.
@@ -14,12 +15,21 @@ from common.errors import NumericalError
 from irl.maths.iteration import Iteration
 from irl.maths.max_margin import max_margin_weights
 from irl.maths.methods import METHODS, Method
+from irl.maths.mwal import mwal_weights
 from irl.maths.projection import projection_weights
 
-WEIGHT_RULES: dict[str, Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, float]]] = {
-    "max-margin": max_margin_weights,
-    "projection": projection_weights,
-}
+WeightRule = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, float]]
+
+
+def weight_rule(method: Method, max_iterations: int, constant_mu: float) -> WeightRule:
+    """(mu_E, mu^(0..n)) -> (w, t) of ``method``; MWAL also needs its number of rounds and mu of 1."""
+    if method == "max-margin":
+        return max_margin_weights
+    if method == "projection":
+        return projection_weights
+    if method == "mwal":
+        return lambda mu_expert, mus: mwal_weights(mu_expert, mus, max_iterations, constant_mu)
+    raise ValueError(f"unknown IRL method {method!r}; choose one of {', '.join(METHODS)}")
 
 
 @dataclass(frozen=True)
@@ -48,11 +58,12 @@ def run_irl(
     max_iterations: int,
     done: Sequence[Iteration] = (),
     on_iteration: Callable[[Iteration], None] = lambda _: None,
+    constant_mu: float = 1.0,
 ) -> LoopResult:
     """Alternate weight selection and apprentice training until t <= epsilon or the budget is spent.
 
     Args:
-        method: "max-margin" or "projection".
+        method: "max-margin", "projection" or "mwal".
         mu_expert: mu_E, shape (k,).
         train_apprentice: see :data:`TrainApprentice`.
         estimate_mu: see :data:`EstimateMu`.
@@ -60,9 +71,10 @@ def run_irl(
         max_iterations: at most this many apprentices are trained.
         done: iterations finished by an earlier, interrupted run (0, 1, ... in order); they are reused.
         on_iteration: called with each new iteration as soon as it is finished, to persist it.
+        constant_mu: mu of the constant feature 1 (1 - gamma^T for T steps, 1 without end): MWAL pairs
+            every feature with its complement (see :mod:`irl.maths.mwal`).
     """
-    if method not in WEIGHT_RULES:
-        raise ValueError(f"unknown IRL method {method!r}; choose one of {', '.join(METHODS)}")
+    weights_of = weight_rule(method, max_iterations, constant_mu)
     iterations = list(done)
     if [it.index for it in iterations] != list(range(len(iterations))):
         raise ValueError("finished iterations must be numbered 0, 1, 2, ... without gaps")
@@ -75,7 +87,6 @@ def run_irl(
         iterations.append(Iteration(index=0, w=None, t=None, mu=mu, mu_stderr=stderr))
         on_iteration(iterations[0])
 
-    weights_of = WEIGHT_RULES[method]
     while True:
         w, t = weights_of(mu_expert, np.stack([it.mu for it in iterations]))
         if t <= epsilon:

@@ -37,7 +37,7 @@ from features import LinearReward, estimate_feature_expectations
 from irl.config import Config
 from irl.maths.iteration import Iteration
 from irl.maths.loop import LoopResult, run_irl
-from irl.maths.methods import Method
+from irl.maths.methods import UNIFORM_MIXTURE, Method
 from irl.maths.mixture import mixture_weights
 from irl.maths.style import cosine_similarity, epic_distance, reference_states
 from irl.pipeline.freshness import Digests, Log, StageStamp, read_record
@@ -278,6 +278,7 @@ class MethodRun:
                 max_iterations=self.config.irl.max_iterations,
                 done=done,
                 on_iteration=self.commit,
+                constant_mu=1.0 - self.config.features.gamma**self.config.run.horizon,
             )
         history_path = self.paths.history(self.method)
         wall = time.perf_counter() - start
@@ -339,13 +340,16 @@ def history_record(
     The margin t is measured against all policies found, the random pi^(0) included (max-margin: the
     distance from mu_E to the convex hull of mu^(0..n); projection: to mu_bar, a point of that hull).
     The mixture is fitted over the apprentices pi^(1..n) only, since nobody wants to run the random
-    policy, so its distance to mu_E can exceed the final t.
+    policy, so its distance to mu_E can exceed the final t. MWAL's output is their uniform mixture.
     """
     mu_expert = np.asarray(expert["mu"])
     compare = reward_comparison(config)
     apprentices = [it for it in result.iterations if it.index >= 1]
     candidates = apprentices or list(result.iterations)
-    lam = mixture_weights(mu_expert, np.stack([it.mu for it in candidates]))
+    if method in UNIFORM_MIXTURE:
+        lam = np.full(len(candidates), 1.0 / len(candidates))
+    else:
+        lam = mixture_weights(mu_expert, np.stack([it.mu for it in candidates]))
     mu_mix = lam @ np.stack([it.mu for it in candidates])
     noise_floor = float(expert["noise_floor"])
     return {
@@ -367,12 +371,16 @@ def history_record(
             for it in result.iterations
         ],
         "final_t": result.final_t,
-        "final_t_over": "pi^(0..n): the random policy and every apprentice",
+        "final_t_over": (
+            "the uniform mixture of the apprentices, in the max norm"
+            if method in UNIFORM_MIXTURE
+            else "pi^(0..n): the random policy and every apprentice"
+        ),
         "final_w": result.final_w.tolist(),
         "stop_reason": result.stop_reason,
         "final_t_below_noise_floor": bool(result.final_t <= noise_floor),
         "mixture": {
-            "over": "pi^(1..n): the apprentices only",
+            "over": "pi^(1..n): the apprentices only" + (", uniform" if method in UNIFORM_MIXTURE else ""),
             "indices": [it.index for it in candidates],
             "lambda": lam.tolist(),
             "mu": mu_mix.tolist(),

@@ -124,7 +124,9 @@ def versions() -> dict[str, str]:
 BOUNDS_NOTE = (
     "The margin t is the distance from mu_E to what the policies pi^(0..n) found so far can reach, the "
     "random pi^(0) included (max-margin: the convex hull of their mu; projection: the point mu_bar of that "
-    "hull). The mixture uses the apprentices pi^(1..n) only, so ||mu_E - mu_mix|| can exceed the final t."
+    "hull). The mixture uses the apprentices pi^(1..n) only, so ||mu_E - mu_mix|| can exceed the final t. "
+    "MWAL's t is the largest gap of one component between mu_E and the uniform mixture of its apprentices "
+    "(its output), the most a reward on its simplex of paired features phi, 1 - phi can tell them apart by."
 )
 
 

@@ -41,7 +41,7 @@ def run_report(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     evaluation = load_evaluation(paths.evaluation)
     histories = {m: load_history(paths.history(m), m) for m in methods}
     figures = {
-        "margins.png": "Margin t per iteration, both methods, with the Monte-Carlo noise floor of mu_E",
+        "margins.png": "Margin t per iteration, every method, with the Monte-Carlo noise floor of mu_E",
         "distance_success.png": "||mu_i - mu_E|| and true success per iteration",
         "weights.png": "Learned reward weights w per iteration, by feature component",
         "mu_components.png": "mu_E against each method's mixture, per feature component",
