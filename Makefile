@@ -18,16 +18,18 @@ IRL := $(VENV)/bin/irl
 INSTALLED := $(VENV)/.installed
 
 P := $(RUN)/params
-PARAMS := $(P)/expert.toml $(P)/task-only.toml $(P)/demos.toml $(P)/features.toml $(P)/learn.toml $(P)/evaluate.toml $(P)/report.toml
+PARAMS := $(P)/expert.toml $(P)/task-only.toml $(P)/demos.toml $(P)/features.toml $(P)/bc.toml $(P)/learn.toml $(P)/evaluate.toml $(P)/transfer.toml $(P)/report.toml
 EXPERT := $(RUN)/expert/metrics.json
 TASK_ONLY := $(RUN)/task_only/metrics.json
 DEMOS := $(RUN)/demos.npz
 FEATURES := $(RUN)/expert_features.json
+BC := $(RUN)/bc/metrics.json
 LEARNED := $(RUN)/irl/summary.json
 EVALUATION := $(RUN)/evaluation.json
 REPORT := $(RUN)/report/index.html
+TRANSFER := $(RUN)/transfer/results.json
 
-.PHONY: help install run expert task-only demos features irl evaluate report status sweep test test-all lint bench
+.PHONY: help install run expert task-only demos features bc irl evaluate report transfer status sweep test test-all lint bench
 
 ## help     : list the targets
 help:
@@ -69,20 +71,31 @@ features: $(FEATURES)
 $(FEATURES): $(P)/features.toml $(DEMOS)
 	$(IRL) features --run-dir $(RUN)
 
-## irl      : both IRL loops (resumable) -> RUN/irl/<method>/
+## bc       : the behaviour-cloning baseline on the demonstrations -> RUN/bc/
+bc: $(BC)
+$(BC): $(P)/bc.toml $(DEMOS)
+	$(IRL) bc --run-dir $(RUN)
+
+## irl      : every IRL loop of [irl] methods (resumable) -> RUN/irl/<method>/
 irl: $(LEARNED)
 $(LEARNED): $(P)/learn.toml $(FEATURES)
 	$(IRL) learn --run-dir $(RUN)
 
 ## evaluate : score every policy on the true task -> RUN/evaluation.json
 evaluate: $(EVALUATION)
-$(EVALUATION): $(P)/evaluate.toml $(EXPERT) $(TASK_ONLY) $(LEARNED)
+$(EVALUATION): $(P)/evaluate.toml $(EXPERT) $(TASK_ONLY) $(BC) $(LEARNED)
 	$(IRL) evaluate --run-dir $(RUN)
 
 ## report   : tables and figures -> RUN/report/index.html
 report: $(REPORT)
 $(REPORT): $(P)/report.toml $(EVALUATION)
 	$(IRL) report --run-dir $(RUN)
+
+## transfer : not in run (minutes): fresh agents on each method's reward in [transfer] envs, then the report
+transfer: $(TRANSFER)
+	$(IRL) report --run-dir $(RUN)
+$(TRANSFER): $(P)/transfer.toml $(LEARNED)
+	$(IRL) transfer --run-dir $(RUN)
 
 ## status   : which stages of RUN are up to date
 status: | $(INSTALLED)

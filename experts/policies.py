@@ -173,7 +173,17 @@ class Saved:
         return _cached_model(self.path, file_digest(self.path), like)
 
 
-PolicySpec = Scripted | Random | Saved
+@dataclass(frozen=True)
+class Cloned:
+    """A behaviour-cloned policy's weights file (see :mod:`experts.bc`)."""
+
+    path: Path
+
+    def build(self, chunk: int, like: Any = None) -> Policy:
+        return _cached_clone(self.path, file_digest(self.path))
+
+
+PolicySpec = Scripted | Random | Saved | Cloned
 
 
 def behaviour_digest(path: Path) -> str | None:
@@ -191,3 +201,10 @@ def behaviour_digest(path: Path) -> str | None:
 @functools.lru_cache(maxsize=8)
 def _cached_model(path: Path, digest: str | None, like: Any) -> SB3Policy:
     return SB3Policy.load(path, like)
+
+
+@functools.lru_cache(maxsize=4)
+def _cached_clone(path: Path, digest: str | None) -> Policy:
+    from experts.bc import ClonedPolicy
+
+    return ClonedPolicy.load(path)

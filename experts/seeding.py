@@ -17,6 +17,7 @@ class Stream(IntEnum):
     MU_ROLLOUTS = 4
     EVALUATION = 5
     TASK_ONLY_TRAIN = 6
+    TRANSFER_TRAIN = 7
 
 
 def stream_rng(stream: Stream, root_seed: int, salt: int = 0) -> np.random.Generator:

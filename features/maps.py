@@ -17,6 +17,10 @@ from features.styles import Style, StyleGeometry
 #: panda-gym's Reach success threshold (``task.distance_threshold``), in metres.
 REACH_THRESHOLD = 0.05
 
+#: The envs whose achieved goal is the end-effector position, the one thing every map here reads (with
+#: the goal); in PandaPush, PandaSlide, PandaPickAndPlace the achieved goal is an object's position.
+READABLE_ENVS = ("PandaReach-v3", "PandaReachDense-v3", "PandaReachJoints-v3", "PandaReachJointsDense-v3")
+
 
 class UnknownFeatureMapError(KeyError):
     """Raised for a feature-map name that is not in the registry."""

@@ -8,12 +8,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomli_w
 
 from common.errors import UserError
 from features import FEATURE_MAPS
-from features.maps import MAP_STYLE
-from features.styles import STYLES, Style, StyleGeometry
+from features.maps import MAP_STYLE, READABLE_ENVS
+from features.regions import AllOf, GoalRegion
+from features.styles import GOAL_HIGH, GOAL_LOW, STYLES, Style, StyleGeometry
 from irl.maths.methods import METHODS
 
 SUPPORTED_ENVS = ("PandaReach-v3", "PandaReachDense-v3")
@@ -143,6 +145,21 @@ class DemosConfig:
     """[demos]: the demonstrations m."""
 
     episodes: int = _positive_int(100, "expert episodes stored as demonstrations")
+    goal_region: str = _spec(
+        "none",
+        "'none' or like 'y >= 0' (x, y or z, >= or <=, metres)",
+        lambda v: _parses_as_region(v),
+        "the demonstrations' (and the loop's mu estimates') goals: a goal shift; every policy is still "
+        "scored on the whole workspace, goals inside (seen) and outside (unseen) the region apart",
+    )
+
+
+def _parses_as_region(text: str) -> bool:
+    try:
+        GoalRegion.parse(text)
+    except ValueError:
+        return False
+    return True
 
 
 @dataclass
@@ -198,6 +215,35 @@ class ApprenticeConfig(AgentConfig):
 
 
 @dataclass
+class BCConfig:
+    """[bc]: the behaviour-cloning baseline, an MLP from (observation, desired goal) to action."""
+
+    net_arch: list[int] = _spec(
+        [64, 64], "a non-empty list of integers >= 1", lambda v: bool(v) and min(v) >= 1, "hidden layers"
+    )
+    learning_rate: float = _positive(1e-3, "Adam learning rate")
+    batch_size: int = _positive_int(256, "minibatch size")
+    epochs: int = _positive_int(300, "at most this many passes over the training split")
+    patience: int = _positive_int(20, "stop after this many epochs without a better validation loss")
+    validation_fraction: float = _open_unit(0.2, "share of demonstration episodes held out")
+    seed: int = _spec(0, "an integer >= 0", lambda v: v >= 0, "seed of the split and the initial weights")
+
+
+@dataclass
+class TransferConfig:
+    """[transfer]: each method's recovered reward trains a fresh TD3 + HER agent in each of these envs."""
+
+    envs: list[str] = _spec(
+        ["PandaReach-v3", "PandaReachJoints-v3"],
+        "a non-empty list of env ids",
+        lambda v: bool(v) and len(set(v)) == len(v),
+        "envs a fresh agent is trained in on each method's reward (the [apprentice] learner)",
+    )
+    timesteps: int = _positive_int(7500, "env steps of each fresh agent, from scratch")
+    seed: int = _spec(0, "an integer >= 0", lambda v: v >= 0, "root of the fresh agents' own seeds")
+
+
+@dataclass
 class EvaluateConfig:
     """[evaluate]: scoring on the true task."""
 
@@ -221,6 +267,8 @@ class Config:
     features: FeaturesConfig = field(default_factory=FeaturesConfig)
     irl: IrlConfig = field(default_factory=IrlConfig)
     apprentice: ApprenticeConfig = field(default_factory=ApprenticeConfig)
+    bc: BCConfig = field(default_factory=BCConfig)
+    transfer: TransferConfig = field(default_factory=TransferConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
 
@@ -228,6 +276,18 @@ class Config:
     def run_style(self) -> Style:
         """The expert's style with the run's geometry ("none" keeps every goal)."""
         return Style(self.expert.style, self.style.geometry())
+
+    @property
+    def demo_region(self) -> GoalRegion | None:
+        """[demos] goal_region (None: the whole workspace)."""
+        return GoalRegion.parse(self.demos.goal_region)
+
+    def demo_goal_filter(self) -> Any:
+        """What the demonstrations' goals must pass: the style's filter and the region (None: anything)."""
+        filters = [
+            f for f in (self.run_style.goal_ok if self.run_style.active else None, self.demo_region) if f
+        ]
+        return None if not filters else filters[0] if len(filters) == 1 else AllOf(tuple(filters))
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return dataclasses.asdict(self)
@@ -290,7 +350,28 @@ def config_from_dict(raw: dict[str, Any], source: str) -> Config:
         built[name] = _build_section(name, typing.get_type_hints(Config)[name], value, source)
     config = Config(**built)
     _check_style(config, source)
+    _check_goals(config, source)
     return config
+
+
+def _check_goals(config: Config, source: str) -> None:
+    """A goal region must hold goals (with the style's filter); transfer envs must be readable by phi."""
+    keep = config.demo_goal_filter()
+    if config.demo_region is not None:
+        goals = np.random.default_rng(0).uniform(GOAL_LOW, GOAL_HIGH, size=(2000, 3))
+        share = float(np.mean([bool(keep(g)) for g in goals]))
+        if share < 0.01:
+            raise UserError(
+                f"{source}: demos.goal_region = {config.demos.goal_region!r} leaves (almost) no goal of the "
+                "workspace (x and y in [-0.15, 0.15], z in [0, 0.3] m) for the demonstrations; widen it"
+            )
+    for env in config.transfer.envs:
+        if env not in READABLE_ENVS:
+            raise UserError(
+                f"{source}: transfer.envs: feature map {config.features.map!r} reads the end-effector's "
+                f"offset to a goal, and the goal space of {env!r} is not that (or it is no panda-gym "
+                f"env); use envs of {', '.join(READABLE_ENVS)}"
+            )
 
 
 def _check_style(config: Config, source: str) -> None:

@@ -92,7 +92,7 @@ def seed_parts(methods: Sequence[str]) -> tuple[list[str], list[list[str]], list
     parallel; then the IRL summary, evaluation and report. Finer tasks than a whole pipeline let the
     cluster's cores stay busy when the seeds do not divide evenly among them."""
     return (
-        ["expert", "task-only", "demos", "features"],
+        ["expert", "task-only", "demos", "features", "bc"],
         [[f"learn:{m}"] for m in methods],
         ["learn", "evaluate", "report"],
     )

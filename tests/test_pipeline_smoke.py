@@ -18,6 +18,8 @@ ARTIFACTS = [
     "expert/evaluation_episodes.npz",
     "demos.npz",
     "expert_features.json",
+    "bc/policy.npz",
+    "bc/metrics.json",
     "irl/max-margin/history.json",
     "irl/max-margin/iter_000/mu.json",
     "irl/max-margin/iter_001/apprentice.zip",
@@ -84,8 +86,19 @@ def test_report_table_lists_every_policy(smoke_run):
     evaluation = json.loads((smoke_run / "evaluation.json").read_text())
     markdown = (smoke_run / "report/report.md").read_text()
     html = (smoke_run / "report/index.html").read_text()
-    rows = [line for line in markdown.splitlines() if line.startswith("| ")]
+    tables = [block.splitlines() for block in markdown.split("\n\n") if block.startswith("| ")]
+    rows, baselines = tables[0], tables[1]
     assert rows[0].startswith("| policy | success (95% CI) | return (95% CI) | norm. success")
+    rows = rows[:1] + rows[2:]  # without the |---| line
+    # Baselines and transfer: expert, BC (its cost in epochs, not env steps) and each mixture.
+    assert "## Baselines and transfer" in markdown and "Behaviour cloning reaches" in markdown
+    assert baselines[0] == "| policy | env | goals | success (95% CI) | training cost |"
+    bc_row = next(r for r in baselines if r.startswith("| bc |"))
+    assert "| PandaReach-v3 | all |" in bc_row and "epochs" in bc_row and "env steps" not in bc_row
+    assert (
+        sum(r.startswith("| max-margin/mixture") or r.startswith("| projection/mixture") for r in baselines)
+        == 2
+    )
     assert [r.split(" | ")[0][2:] for r in rows[1:]] == list(evaluation["policies"])
     expert_row = next(r for r in rows if r.startswith("| expert |"))
     assert re.search(r"\| 1\.000 \(0\.\d{3}-1\.000\) \|", expert_row)
@@ -101,6 +114,7 @@ def test_rerun_is_a_no_op_and_an_irl_edit_reruns_only_what_follows(smoke_run, ca
         "expert",
         "demos",
         "features",
+        "bc",
         "learn max-margin",
         "learn projection",
         "evaluate",

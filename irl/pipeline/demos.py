@@ -10,13 +10,13 @@ from irl.pipeline.wiring import expert_policy, rollout_runner
 
 
 def run_demos(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
-    """Roll the expert out for [demos].episodes episodes into ``demos.npz``."""
+    """Roll the expert out for [demos].episodes episodes into ``demos.npz`` (on [demos] goal_region)."""
     require(paths.expert_metrics, "expert")
     stamp = StageStamp("demos", config, paths)
     if stamp.skip(force, log):
         return
     run = config.run
-    with rollout_runner(config) as runner:
+    with rollout_runner(config, demo_goals=True) as runner:
         episodes = runner.run(
             expert_policy(config, paths), episode_seeds(Stream.DEMOS, run.seed, config.demos.episodes)
         )

@@ -9,11 +9,10 @@ import numpy as np
 from common.errors import UserError
 from common.files import read_json, write_json, write_npz
 from experts.episodes import Episodes, load_episodes
-from experts.policies import PolicySpec, Random, Saved, behaviour_digest
+from experts.policies import Cloned, PolicySpec, Random, Saved, behaviour_digest
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, stream_rng
-from features import FeatureMap, estimate_feature_expectations
-from features.styles import Style
+from features import estimate_feature_expectations
 from irl.config import Config
 from irl.maths.stats import normalised, summarise_true_task
 from irl.maths.style import summarise_style
@@ -21,7 +20,7 @@ from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.history import load_history
 from irl.pipeline.records import load_expert_features, require
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, rollout_runner
+from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, goal_split, rollout_runner
 
 
 def mixture_episodes(
@@ -63,11 +62,10 @@ class Scoreboard:
     the same first one) share their episodes.
     """
 
-    def __init__(
-        self, feature_map: FeatureMap, gamma: float, mu_expert: np.ndarray, style: Style, log: Log
-    ) -> None:
-        self.feature_map, self.gamma, self.mu_expert, self.log = feature_map, gamma, mu_expert, log
-        self.style = style
+    def __init__(self, config: Config, mu_expert: np.ndarray, log: Log) -> None:
+        self.config, self.mu_expert, self.log = config, mu_expert, log
+        self.feature_map, self.gamma = feature_map_of(config), config.features.gamma
+        self.style = config.run_style
         self.scores: dict[str, dict[str, Any]] = {}
         self.paths: dict[str, np.ndarray] = {}
         self._played: dict[str, Episodes] = {}
@@ -95,6 +93,10 @@ class Scoreboard:
         if self.style.active:
             entry["style"] = summarise_style(self.style, episodes.achieved_goal, episodes.desired_goal)
             kept = f", {self.style.name} violated in {entry['style']['violation_rate']:.1%}"
+        split = goal_split(self.config, episodes)
+        if split is not None:
+            entry["goals"] = split
+            kept += "".join(f", {part} goals {s['success_rate']:.3f}" for part, s in split.items())
         self.scores[name] = entry
         # Every episode's path is kept; the report chooses how many to draw ([report] path_episodes).
         self.paths[f"{name}/achieved_goal"] = episodes.achieved_goal.astype(np.float32)
@@ -171,6 +173,7 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
         require(paths.history(method), f"learn --method {method}")
     if config.run_style.active:
         require(paths.task_only_model, "task-only")
+    require(paths.bc_policy, "bc")
     stamp = StageStamp("evaluate", config, paths)
     if stamp.skip(force, log):
         return
@@ -179,14 +182,17 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
     mu_expert = np.asarray(load_expert_features(config, paths)["mu"])
     feature_map = feature_map_of(config)
     expert_metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
+    bc = read_json(paths.bc_metrics, "behaviour-cloning metrics", "bc")
     seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
-    board = Scoreboard(feature_map, config.features.gamma, mu_expert, config.run_style, log)
+    board = Scoreboard(config, mu_expert, log)
     with rollout_runner(config) as runner:
         expert_episodes = _stored_expert_episodes(paths, seeds)
         if expert_episodes is None:
             expert_episodes = runner.run(expert_policy(config, paths), seeds)
         board.add("expert", "expert", expert_episodes, expert_metrics.get("timesteps", 0))
         board.add("random", "random", runner.run(Random((run.seed, Stream.EVALUATION)), seeds), 0)
+        cost = {"train_epochs": bc["epochs"], "train_wall_s": bc["wall_s"]}  # no env step: a regression
+        board.add("bc", "bc", runner.run(Cloned(paths.bc_policy), seeds), 0, **cost)
         if config.run_style.active:
             task_only = read_json(paths.task_only_metrics, "task-only metrics", "task-only")
             episodes = runner.run(Saved(paths.task_only_model), seeds)

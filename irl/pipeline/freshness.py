@@ -42,16 +42,34 @@ def stage_files(config: Config, paths: RunPaths) -> dict[str, StageFiles]:
         "task-only": StageFiles((paths.params("task-only"),), task_only),
         "demos": StageFiles((paths.params("demos"), *expert), (paths.demos,)),
         "features": StageFiles((paths.params("features"), paths.demos), (paths.expert_features,)),
+        "bc": StageFiles((paths.params("bc"), paths.demos), (paths.bc_policy, paths.bc_metrics)),
         **{
             f"learn {m}": StageFiles((paths.params("learn"), paths.expert_features), (paths.history(m),))
             for m in config.irl.methods
         },
         "evaluate": StageFiles(
-            (paths.params("evaluate"), *expert, *task_only, paths.expert_features, *histories),
+            (
+                paths.params("evaluate"),
+                *expert,
+                *task_only,
+                paths.bc_policy,
+                paths.bc_metrics,
+                paths.expert_features,
+                *histories,
+            ),
             (paths.evaluation, paths.evaluation_paths),
         ),
+        # Outside the pipeline (`irl transfer`, `make transfer`); the report shows it once it exists.
+        "transfer": StageFiles((paths.params("transfer"), *histories), (paths.transfer_results,)),
         "report": StageFiles(
-            (paths.params("report"), paths.config, paths.evaluation, paths.evaluation_paths, *histories),
+            (
+                paths.params("report"),
+                paths.config,
+                paths.evaluation,
+                paths.evaluation_paths,
+                *histories,
+                paths.transfer_results,
+            ),
             (paths.report_dir / "index.html", paths.report_dir / "report.md"),
         ),
     }

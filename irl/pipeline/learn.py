@@ -83,7 +83,7 @@ class MethodRun:
             )
         self.scratch = agent_settings(config.apprentice, config.features.gamma)
         self.warm = dataclasses.replace(self.scratch, timesteps=config.apprentice.warm_start_timesteps)
-        self.runner = rollout_runner(config)
+        self.runner = rollout_runner(config, demo_goals=True)  # mu on the goals mu_E was measured on
         self.pending: dict[int, _Pending] = {}
         self.apprentice_mus: dict[int, np.ndarray] = {}
         self.shared = paths.root / "irl" / "shared"  # narrowed to the inputs' own folder by resume()

@@ -13,10 +13,15 @@ STAGES: dict[str, tuple[str, str]] = {
     "task-only": ("irl.pipeline.task_only", "run_task_only"),
     "demos": ("irl.pipeline.demos", "run_demos"),
     "features": ("irl.pipeline.features", "run_features"),
+    "bc": ("irl.pipeline.bc", "run_bc"),
     "learn": ("irl.pipeline.learn", "run_learn_stage"),
     "evaluate": ("irl.pipeline.evaluate", "run_evaluate"),
     "report": ("irl.report.stage", "run_report"),
 }
+
+#: Stages outside the pipeline (minutes of training each): run on their own, before the report that
+#: shows them.
+EXTRA_STAGES: dict[str, tuple[str, str]] = {"transfer": ("irl.pipeline.transfer", "run_transfer")}
 
 
 def run_stage(stage: str, config: Config, paths: RunPaths, force: bool, log: Log, **options: Any) -> None:
@@ -32,7 +37,7 @@ def run_stage(stage: str, config: Config, paths: RunPaths, force: bool, log: Log
         for stamp in stamps:
             stamp.skip(force, log)
         return
-    module, function = STAGES[stage]
+    module, function = {**STAGES, **EXTRA_STAGES}[stage]
     getattr(importlib.import_module(module), function)(config, paths, force, log, **options)
 
 

@@ -13,8 +13,19 @@ STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
     "task-only": ("run", "expert.style", "style", "features", "apprentice"),
     "demos": ("run", "expert.style", "style", "demos"),
     "features": ("run", "expert.style", "style", "features"),
-    "learn": ("run", "expert.style", "style", "features", "irl", "apprentice"),
-    "evaluate": ("run", "expert.style", "style", "evaluate"),
+    "bc": ("run", "bc"),
+    "learn": ("run", "expert.style", "style", "demos.goal_region", "features", "irl", "apprentice"),
+    "evaluate": ("run", "expert.style", "style", "demos.goal_region", "evaluate"),
+    "transfer": (
+        "run",
+        "expert.style",
+        "style",
+        "demos.goal_region",
+        "features",
+        "apprentice",
+        "evaluate",
+        "transfer",
+    ),
     "report": ("report",),
 }
 
@@ -62,6 +73,25 @@ class RunPaths:
     @property
     def demos(self) -> Path:
         return self.root / "demos.npz"
+
+    @property
+    def bc_policy(self) -> Path:
+        return self.root / "bc" / "policy.npz"
+
+    @property
+    def bc_metrics(self) -> Path:
+        return self.root / "bc" / "metrics.json"
+
+    @property
+    def transfer_dir(self) -> Path:
+        return self.root / "transfer"
+
+    def transfer_agent(self, method: str, env_id: str) -> Path:
+        return self.transfer_dir / method / env_id
+
+    @property
+    def transfer_results(self) -> Path:
+        return self.transfer_dir / "results.json"
 
     @property
     def expert_features(self) -> Path:

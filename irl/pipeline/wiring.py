@@ -6,7 +6,7 @@ that need them, so a stage that only reads files (features, report) starts witho
 
 import contextlib
 from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -14,6 +14,8 @@ from common.files import read_json
 from experts.episodes import Episodes
 from features import FeatureMap, get_feature_map
 from irl.config import AgentConfig, Config
+from irl.maths.stats import summarise_true_task
+from irl.maths.style import summarise_style
 from irl.pipeline.rundir import RunPaths
 
 if TYPE_CHECKING:
@@ -54,22 +56,45 @@ def goal_filter(config: Config) -> "GoalFilter | None":
     return style.goal_ok if style.active else None
 
 
-def rollout_runner(config: Config) -> "RolloutRunner":
-    """The run's rollout runner; inside :func:`one_rollout_pool`, the one that block keeps open."""
+def rollout_runner(config: Config, env_id: str | None = None, demo_goals: bool = False) -> "RolloutRunner":
+    """A runner on the run's env (or ``env_id``) and goals (or, with ``demo_goals``, the demonstrations'
+    goals: those of [demos] goal_region too); inside :func:`one_rollout_pool`, the run's own runner is
+    the one that block keeps open."""
     from experts.rollouts import RolloutRunner
 
-    if _shared.active and _shared.runner is not None:
+    goal_ok = config.demo_goal_filter() if demo_goals else goal_filter(config)
+    own = (env_id in (None, config.run.env_id)) and goal_ok == goal_filter(config)
+    if own and _shared.active and _shared.runner is not None:
         return _shared.runner
     runner = RolloutRunner(
-        config.run.env_id,
+        env_id or config.run.env_id,
         config.run.horizon,
         workers=config.compute.workers,
-        goal_ok=goal_filter(config),
-        shared=_shared.active,
+        goal_ok=goal_ok,
+        shared=own and _shared.active,
     )
-    if _shared.active:
+    if own and _shared.active:
         _shared.runner = runner
     return runner
+
+
+def goal_split(config: Config, episodes: Episodes) -> dict[str, dict[str, Any]] | None:
+    """Under a [demos] goal_region: success and return (and style metrics) on the goals inside it
+    ("seen" in the demonstrations) and outside ("unseen"); None without a region."""
+    region = config.demo_region
+    if region is None:
+        return None
+    inside = region.contains(episodes.desired_goal[:, 0])
+    split = {}
+    for part, mask in (("seen", inside), ("unseen", ~inside)):
+        if not mask.any():
+            continue  # every evaluated goal on one side of the region
+        chosen = episodes.take(np.flatnonzero(mask))
+        entry: dict[str, Any] = summarise_true_task(chosen.final_success, chosen.returns)
+        if config.run_style.active:
+            entry["style"] = summarise_style(config.run_style, chosen.achieved_goal, chosen.desired_goal)
+        split[part] = entry
+    return split
 
 
 class _SharedRunner:

@@ -159,7 +159,42 @@ def summary_lines(histories: dict[str, dict]) -> list[str]:
     return lines
 
 
-def markdown_document(rows, summary, figures, config_text, versions, evaluation, finding=None) -> str:  # noqa: ANN001
+#: What the "Baselines and transfer" section says before its table.
+BASELINES_NOTE = (
+    "Behaviour cloning (BC) copies the demonstrations' actions; each IRL method's reward, the w of its "
+    "apprentice with the largest mixture weight, trains a fresh TD3 + HER agent from scratch in each env "
+    "of [transfer] envs (`make transfer`). Rates with Wilson 95% intervals; under a [demos] goal_region, "
+    "goals inside it (seen in the demonstrations) and outside (unseen) apart."
+)
+
+
+def _baselines_markdown(baselines) -> list[str]:  # noqa: ANN001
+    if baselines is None:
+        return []
+    header, rows, finding = baselines
+    return [
+        "## Baselines and transfer",
+        *([finding] if finding else []),
+        BASELINES_NOTE,
+        markdown_table(rows, header),
+    ]
+
+
+def _baselines_html(baselines) -> str:  # noqa: ANN001
+    if baselines is None:
+        return ""
+    esc = html.escape
+    header, rows, finding = baselines
+    head = "".join(f"<th>{esc(c)}</th>" for c in header)
+    body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rows)
+    lead = f"<p><b>{esc(finding)}</b></p>" if finding else ""
+    table = f"<table><tr>{head}</tr>{body}</table>"
+    return f"<h2>Baselines and transfer</h2>{lead}<p>{esc(BASELINES_NOTE)}</p>{table}"
+
+
+def markdown_document(
+    rows, summary, figures, config_text, versions, evaluation, finding=None, baselines=None
+) -> str:  # noqa: ANN001
     parts = [
         "# Apprenticeship learning report",
         *([finding] if finding else []),
@@ -167,6 +202,7 @@ def markdown_document(rows, summary, figures, config_text, versions, evaluation,
         "disjoint from training; success = end-effector within 5 cm of the goal at the last step. "
         "Normalised scores are (score - random) / (expert - random).",
         markdown_table(rows, columns(evaluation)),
+        *_baselines_markdown(baselines),
         "## IRL runs",
         BOUNDS_NOTE,
         *[f"- {line}" for line in summary],
@@ -180,7 +216,9 @@ def markdown_document(rows, summary, figures, config_text, versions, evaluation,
     return "\n\n".join(parts) + "\n"
 
 
-def html_document(rows, summary, figures, config_text, versions, evaluation, out: Path, finding=None) -> str:  # noqa: ANN001
+def html_document(
+    rows, summary, figures, config_text, versions, evaluation, out: Path, finding=None, baselines=None
+) -> str:  # noqa: ANN001
     esc = html.escape
     head = "".join(f"<th>{esc(c)}</th>" for c in columns(evaluation))
     lead = f"<p><b>{esc(finding)}</b></p>" if finding else ""
@@ -196,6 +234,7 @@ def html_document(rows, summary, figures, config_text, versions, evaluation, out
 training; success = end-effector within 5 cm of the goal at the last step. Normalised scores are
 (score - random) / (expert - random).</p>
 <table><tr>{head}</tr>{body}</table>
+{_baselines_html(baselines)}
 <h2>IRL runs</h2><p>{esc(BOUNDS_NOTE)}</p><ul>{"".join(f"<li>{esc(s)}</li>" for s in summary)}</ul>
 <h2>Figures</h2>{images}
 <h2>Configuration</h2><pre>{esc(config_text)}</pre>

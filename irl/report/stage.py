@@ -1,12 +1,13 @@
 """The report stage: tables and figures built only from the run's files, never by retraining."""
 
-from common.files import write_text
+from common.files import read_json, write_text
 from features.maps import REACH_THRESHOLD
 from irl.config import Config
 from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.history import load_history
 from irl.pipeline.records import load_evaluation, require
 from irl.pipeline.rundir import RunPaths
+from irl.report.baselines import baseline_columns, baseline_finding, baseline_rows
 from irl.report.document import (
     html_document,
     markdown_document,
@@ -66,15 +67,24 @@ def run_report(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     rows = table_rows(evaluation)
     summary = summary_lines(histories)
     finding = style_finding(evaluation, methods)
+    transfer = None
+    if paths.transfer_results.is_file():
+        transfer = read_json(paths.transfer_results, "transfer results", "transfer")
+    style_run = evaluation.get("style", "none") != "none"
+    baselines = (
+        baseline_columns(style_run),
+        baseline_rows(evaluation, transfer, methods, config.run.env_id),
+        baseline_finding(evaluation, transfer, methods, config.run.env_id),
+    )
     config_text = paths.config.read_text(encoding="utf-8")
     libraries = versions()
     write_text(
         out / "report.md",
-        markdown_document(rows, summary, figures, config_text, libraries, evaluation, finding),
+        markdown_document(rows, summary, figures, config_text, libraries, evaluation, finding, baselines),
     )
     write_text(
         out / "index.html",
-        html_document(rows, summary, figures, config_text, libraries, evaluation, out, finding),
+        html_document(rows, summary, figures, config_text, libraries, evaluation, out, finding, baselines),
     )
     stamp.record()
     log(f"report: {out / 'index.html'}")

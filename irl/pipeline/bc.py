@@ -1,0 +1,38 @@
+"""The bc stage: the behaviour-cloning baseline, fitted on the same demonstrations the IRL loop reads."""
+
+from common.files import write_json
+from experts.demos import load_demos
+from irl.config import Config
+from irl.pipeline.freshness import Log, StageStamp
+from irl.pipeline.records import require
+from irl.pipeline.rundir import RunPaths
+
+
+def run_bc(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+    """Fit the [bc] MLP from (observation, desired goal) to the expert's actions -> ``bc/``."""
+    from experts.bc import BCSettings, fit_bc, save_bc  # torch, only where there is fitting to do
+
+    require(paths.demos, "demos")
+    stamp = StageStamp("bc", config, paths)
+    if stamp.skip(force, log):
+        return
+    cfg = config.bc
+    demos = load_demos(paths.demos, env_id=config.run.env_id, horizon=config.run.horizon)
+    settings = BCSettings(
+        net_arch=tuple(cfg.net_arch),
+        learning_rate=cfg.learning_rate,
+        batch_size=cfg.batch_size,
+        epochs=cfg.epochs,
+        patience=cfg.patience,
+        validation_fraction=cfg.validation_fraction,
+        seed=cfg.seed,
+    )
+    log(f"bc: fitting an MLP {list(settings.net_arch)} on {len(demos)} demonstrations")
+    arrays, record = fit_bc(demos, settings)
+    save_bc(paths.bc_policy, arrays)
+    write_json(paths.bc_metrics, {**record, "demo_episodes": len(demos), "seed": cfg.seed})
+    stamp.record()
+    log(
+        f"bc: {record['epochs']} epochs (best {record['best_epoch']}), validation loss "
+        f"{record['val_loss']:.4f}, {record['wall_s']:.1f} s -> {paths.bc_policy}"
+    )

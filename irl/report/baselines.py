@@ -1,0 +1,100 @@
+"""The report's "Baselines and transfer" section: behaviour cloning, each method's mixture, and the agents
+each recovered reward trained from scratch, side by side, in every env and on seen and unseen goals."""
+
+from typing import Any
+
+BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this env takes 7 joint-angle steps"
+
+
+def _ci(entry: dict[str, Any], rate: str, ci: str) -> str:
+    lo, hi = entry[ci]
+    return f"{entry[rate]:.3f} ({lo:.3f}-{hi:.3f})"
+
+
+def _cells(entry: dict[str, Any], style: bool) -> list[str]:
+    cells = [_ci(entry, "success_rate", "success_ci95")]
+    if style:
+        cells.append(_ci(entry["style"], "violation_rate", "violation_ci95") if "style" in entry else "n/a")
+    return cells
+
+
+def _goal_rows(label: str, env: str, entry: dict[str, Any], cost: str, style: bool) -> list[list[str]]:
+    """One row over every goal, or (under a goal region) one for seen and one for unseen goals."""
+    if "goals" not in entry:
+        return [[label, env, "all", *_cells(entry, style), cost]]
+    return [
+        [label, env, part, *_cells(part_entry, style), cost] for part, part_entry in entry["goals"].items()
+    ]
+
+
+def _cost(entry: dict[str, Any]) -> str:
+    if entry.get("kind") == "bc":
+        return f"no env step ({entry['train_epochs']} epochs, {entry['train_wall_s']:.1f} s)"
+    return f"{entry['train_env_steps']} env steps"
+
+
+def baseline_columns(style: bool) -> tuple[str, ...]:
+    return (
+        "policy",
+        "env",
+        "goals",
+        "success (95% CI)",
+        *(("violation (95% CI)",) if style else ()),
+        "training cost",
+    )
+
+
+def baseline_rows(
+    evaluation: dict[str, Any], transfer: dict[str, Any] | None, methods: list[str], env_id: str
+) -> list[list[str]]:
+    """Expert, BC, task-only agent, each mixture (the run's env), then each transferred agent."""
+    style = evaluation.get("style", "none") != "none"
+    policies = evaluation["policies"]
+    names = ["expert", "bc", "task-only", *(f"{m}/mixture" for m in methods)]
+    rows = []
+    for name in names:
+        if name in policies:
+            rows += _goal_rows(name, env_id, policies[name], _cost(policies[name]), style)
+    if transfer is None:
+        return rows
+    for env in transfer["envs"]:
+        if env != env_id and "bc" in policies:
+            rows.append(
+                ["bc", env, "all", BC_CANNOT_ACT if "Joints" in env else "not evaluated", *([""] * style), ""]
+            )
+        for agent in (a for a in transfer["agents"] if a["env_id"] == env):
+            label = f"{agent['method']} reward -> fresh agent"
+            rows += _goal_rows(label, env, agent, f"{agent['timesteps']} env steps", style)
+    return rows
+
+
+def baseline_finding(
+    evaluation: dict[str, Any], transfer: dict[str, Any] | None, methods: list[str], env_id: str
+) -> str | None:
+    """One sentence with the numbers: BC against the mixtures, and what the recovered rewards trained."""
+    policies = evaluation["policies"]
+    if "bc" not in policies:
+        return None
+
+    def rate(entry: dict[str, Any]) -> str:
+        lo, hi = entry["success_ci95"]
+        return f"{entry['success_rate']:.2f} ({lo:.2f}-{hi:.2f})"
+
+    mixtures = ", ".join(
+        f"{m} {rate(policies[f'{m}/mixture'])}" for m in methods if f"{m}/mixture" in policies
+    )
+    text = (
+        f"Behaviour cloning reaches {rate(policies['bc'])} of goals in {env_id}, the IRL mixtures {mixtures}"
+    )
+    if "unseen" in policies["bc"].get("goals", {}):
+        text += f"; on unseen goals BC reaches {rate(policies['bc']['goals']['unseen'])}"
+    if transfer is not None:
+        parts = [
+            f"{a['method']} in {a['env_id']} {rate(a)}"
+            + (f" (unseen goals {rate(a['goals']['unseen'])})" if "unseen" in a.get("goals", {}) else "")
+            for a in transfer["agents"]
+        ]
+        text += "; fresh agents trained from scratch on the recovered rewards reach " + ", ".join(parts)
+        if any("Joints" in env for env in transfer["envs"]):
+            text += ", where BC cannot act at all"
+    return text + "."

@@ -1,0 +1,70 @@
+"""Behaviour cloning: it fits the scripted expert's actions, stops early on held-out episodes, and acts."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from common.errors import UserError
+from experts.bc import BCSettings, ClonedPolicy, fit_bc, save_bc
+from experts.policies import Cloned, Scripted
+from experts.rollouts import RolloutRunner
+from experts.seeding import Stream, episode_seeds
+from irl.cli import main
+
+SETTINGS = BCSettings(
+    net_arch=(64, 64),
+    learning_rate=3e-3,
+    batch_size=128,
+    epochs=150,
+    patience=10,
+    validation_fraction=0.25,
+    seed=0,
+)
+
+
+@pytest.fixture(scope="module")
+def demos():
+    with RolloutRunner("PandaReach-v3", 50) as runner:
+        return runner.run(Scripted(), episode_seeds(Stream.DEMOS, 0, 40))
+
+
+def test_a_clone_of_the_scripted_reacher_reaches_on_goals_it_never_saw(demos, tmp_path):
+    arrays, record = fit_bc(demos, SETTINGS)
+    assert record["train_episodes"] == 30 and record["val_episodes"] == 10  # whole episodes held out
+    assert record["train_transitions"] == 30 * 50 and 1 <= record["best_epoch"] <= record["epochs"] <= 150
+    assert record["val_loss"] < 0.05  # mean squared action error, actions in [-1, 1]
+    save_bc(tmp_path / "policy.npz", arrays)
+    with RolloutRunner("PandaReach-v3", 50) as runner:
+        played = runner.run(Cloned(tmp_path / "policy.npz"), episode_seeds(Stream.EVALUATION, 0, 16))
+    assert played.final_success.mean() >= 0.8
+
+
+def test_fitting_is_reproducible_and_the_numpy_policy_matches_its_inputs(demos):
+    a, record_a = fit_bc(demos, SETTINGS)
+    b, record_b = fit_bc(demos, SETTINGS)
+    assert record_a["epochs"] == record_b["epochs"]
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    policy = ClonedPolicy(a)
+    obs = {key: getattr(demos, key)[:4, 0] for key in ("observation", "achieved_goal", "desired_goal")}
+    actions = policy(obs)
+    assert actions.shape == (4, 3) and np.all(np.abs(actions) <= 1)
+
+
+def test_patience_ends_training_before_the_epoch_budget(demos):
+    _, record = fit_bc(demos, dataclasses.replace(SETTINGS, epochs=5000, patience=3))
+    assert record["epochs"] < 5000 and record["epochs"] - record["best_epoch"] == 3
+
+
+def test_a_damaged_policy_file_is_a_user_error(tmp_path):
+    (tmp_path / "policy.npz").write_bytes(b"not a zip")
+    with pytest.raises(UserError, match="rerun `irl bc --force`"):
+        ClonedPolicy.load(tmp_path / "policy.npz")
+
+
+def test_bc_without_demonstrations_is_one_line_and_exit_2(smoke_config, tmp_path, capsys):
+    assert main(["bc", "--config", str(smoke_config), "--run-dir", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "demos" in err and "irl demos" in err
+    assert not (tmp_path / "run" / "bc").exists()
