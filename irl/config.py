@@ -22,6 +22,7 @@ SUPPORTED_ENVS = ("PandaReach-v3", "PandaReachDense-v3")
 RL_ALGOS = ("td3", "ddpg")
 HER_STRATEGIES = ("future", "final", "episode")
 NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
+TRANSFER_REWARDS = ("mean", "largest-lambda", "last")
 
 
 def _spec(default: Any, allowed: str, check: Callable[[Any], bool], doc: str) -> Any:
@@ -239,7 +240,16 @@ class TransferConfig:
         lambda v: bool(v) and len(set(v)) == len(v),
         "envs a fresh agent is trained in on each method's reward (the [apprentice] learner)",
     )
+    reward: str = _choice(
+        "mean",
+        TRANSFER_REWARDS,
+        "each method's w: the mean of its apprentices' unit w's, that of the apprentice with the largest "
+        "mixture weight, or the last apprentice's",
+    )
     timesteps: int = _positive_int(7500, "env steps of each fresh agent, from scratch")
+    learning_rate: float = _positive(
+        1e-3, "Adam learning rate of the fresh agents (the rest of the learner is [apprentice]'s)"
+    )
     seed: int = _spec(0, "an integer >= 0", lambda v: v >= 0, "root of the fresh agents' own seeds")
 
 

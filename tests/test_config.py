@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from common.errors import UserError
@@ -5,7 +6,7 @@ from irl.config import Config, apply_override, load_config
 from tests.conftest import CONFIGS
 
 
-@pytest.mark.parametrize("name", ["reach.toml", "smoke.toml"])
+@pytest.mark.parametrize("name", ["reach.toml", "reach_shift.toml", "smoke.toml"])
 def test_shipped_configs_are_valid(name):
     config = load_config(CONFIGS / name)
     assert config.run.horizon == 50 and config.run.env_id == "PandaReach-v3"
@@ -35,6 +36,11 @@ def test_defaults_round_trip_through_toml(write_config):
         ("[training]\nx = 1", "unknown section [training]"),
         ("run = 3", "[run] must be a table"),
         ("[run\nseed = 1", "is not valid TOML"),
+        ("[demos]\ngoal_region = 'y > 0'", "demos.goal_region = 'y > 0' is invalid; expected 'none' or like"),
+        ("[demos]\ngoal_region = 'y >= 0.2'", "demos.goal_region = 'y >= 0.2' leaves (almost) no goal"),
+        ("[transfer]\nenvs = ['PandaPush-v3']", "the goal space of 'PandaPush-v3' is not that"),
+        ("[transfer]\nenvs = []", "transfer.envs = [] is invalid"),
+        ("[bc]\nvalidation_fraction = 1.0", "bc.validation_fraction = 1.0 is invalid"),
     ],
 )
 def test_bad_values_name_key_value_and_what_is_allowed(write_config, text, message):
@@ -56,3 +62,13 @@ def test_overrides_parse_toml_or_bare_words(write_config):
     assert (config.expert.algo, config.demos.episodes, config.irl.methods) == ("ddpg", 7, ["projection"])
     with pytest.raises(UserError, match="section.key=value"):
         apply_override({}, "episodes=3")
+
+
+def test_a_goal_region_with_the_style_must_still_hold_goals(write_config):
+    """The above style resamples goals above 0.14 m: a region of only higher goals leaves none."""
+    text = "[expert]\nstyle = 'above'\n[features]\nmap = 'reach_above'\n[demos]\ngoal_region = 'z >= 0.2'"
+    with pytest.raises(UserError, match="leaves \\(almost\\) no goal"):
+        load_config(write_config(text))
+    config = load_config(write_config(text.replace("z >= 0.2", "z <= 0.1")))
+    keep = config.demo_goal_filter()
+    assert keep(np.array([0.0, 0.0, 0.05])) and not keep(np.array([0.0, 0.0, 0.12]))

@@ -199,3 +199,52 @@ def test_a_forced_learn_redoes_the_shared_work_too(tmp_path):
     history = json.loads((run / "irl/max-margin/history.json").read_text())
     assert history["iterations"][1]["metrics"]["shared"] is False  # retrained, not taken from shared/
     assert sorted(p.name for p in (run / "irl" / "shared").glob("*/*")) != [] and shared_before
+
+
+def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches_the_report(
+    smoke_run, tmp_path, capsys
+):
+    import shutil
+
+    from irl.pipeline.transfer import transfer_weights
+
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    envs = 'transfer.envs=["PandaReach-v3", "PandaReachJoints-v3"]'
+    tiny = ["--set", "transfer.timesteps=120", "--set", envs]
+    assert main(["transfer", "--run-dir", str(run), *tiny]) == 0
+    results = json.loads((run / "transfer/results.json").read_text())
+    agents = {(a["method"], a["env_id"]): a for a in results["agents"]}
+    assert set(agents) == {(m, e) for m in ("max-margin", "projection") for e in results["envs"]}
+    for (method, _), agent in agents.items():
+        history = json.loads((run / f"irl/{method}/history.json").read_text())
+        indices, w = transfer_weights(history, "mean")
+        every_apprentice = [it["index"] for it in history["iterations"][1:]]
+        assert agent["from_apprentices"] == indices == every_apprentice and agent["timesteps"] == 120
+        assert agent["reused_transitions"] == 0  # from scratch: no buffer, no warm start
+        assert agent["w"] == pytest.approx((w / np.linalg.norm(w)).tolist())
+    assert len({a["seed"] for a in agents.values()}) == 4  # a seed of its own for each agent
+    assert (run / "transfer/max-margin/PandaReachJoints-v3/model.zip").is_file()
+    # An interrupted stage keeps its finished agents: without its results file, nothing is retrained.
+    (run / "transfer/results.json").unlink()
+    capsys.readouterr()
+    assert main(["transfer", "--run-dir", str(run)]) == 0
+    assert capsys.readouterr().err.count("finished earlier; reused") == 4
+    assert main(["report", "--run-dir", str(run)]) == 0
+    markdown = (run / "report/report.md").read_text()
+    assert "| max-margin reward -> fresh agent | PandaReachJoints-v3 | all |" in markdown
+    assert "| bc | PandaReachJoints-v3 | all | cannot act" in markdown
+
+
+def test_transfer_weights_by_each_rule():
+    from irl.pipeline.transfer import transfer_weights
+
+    iterations = [{"index": 0, "w": None}, {"index": 1, "w": [3.0, 0.0]}, {"index": 2, "w": [0.0, -1.0]}]
+    iterations.append({"index": 3, "w": [0.0, 2.0]})
+    history = {"iterations": iterations, "mixture": {"indices": [1, 2, 3], "lambda": [0.2, 0.5, 0.3]}}
+    assert transfer_weights(history, "largest-lambda")[0] == [2]
+    assert transfer_weights(history, "last")[0] == [3]
+    indices, w = transfer_weights(history, "mean")  # of the unit w's
+    assert indices == [1, 2, 3] and w == pytest.approx([1 / 3, 0.0])
+    history["mixture"]["lambda"] = [1 / 3, 1 / 3, 1 / 3]  # MWAL's uniform mixture: the later apprentice
+    assert transfer_weights(history, "largest-lambda")[0] == [3]

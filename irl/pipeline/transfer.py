@@ -1,12 +1,18 @@
 """The transfer stage: each method's recovered reward trains a fresh agent somewhere else.
 
 For every method and every env of ``[transfer] envs``, a TD3/DDPG + HER agent learns from scratch (no
-warm start, no reused buffer, a seed of its own) on r = w . phi, where w is the reward of the method's
-apprentice with the largest mixture weight (ties: the later one; for MWAL's uniform mixture, the last):
-that apprentice's behaviour is the one the method found closest to the expert, so its w is the reward
-the method vouches for. (The final w of a converged loop only separates mu_E from a hull it already
-nearly contains, and is mostly noise.) Each agent is scored like every policy in ``evaluate``: true
-success, return, style metrics, and seen against unseen goals under a ``[demos] goal_region``.
+warm start, no reused buffer, a seed of its own) on r = w . phi, and is scored like every policy in
+``evaluate``: true success, return, style metrics, and seen against unseen goals under a
+``[demos] goal_region``.
+
+Which w (``[transfer] reward``). The loop trains each apprentice on one w, and after the first those
+w's are corrections relative to the policies found so far: a warm-started apprentice needs only to be
+pushed away from what it already does. Measured on ``configs/reach.toml``, the w of the apprentice with
+the largest mixture weight, (0.27, -0.79, 0.41, 0.37) (it penalises the 5 cm RBF: apprentice 2 was warm
+from a reacher), trains no reacher from scratch (success 0.005, 0.010, 0.000). The default, ``"mean"``,
+is the mean of the unit w's of every apprentice: it keeps what each step of the loop added, and for
+MWAL it is the average strategy of the reward player, the game's approximate equilibrium reward.
+``"largest-lambda"`` (ties: the later apprentice) and ``"last"`` are the alternatives.
 """
 
 import dataclasses
@@ -33,13 +39,18 @@ from irl.pipeline.rundir import RunPaths
 from irl.pipeline.wiring import agent_settings, feature_map_of, goal_filter, goal_split, rollout_runner
 
 
-def transfer_weights(history: dict[str, Any]) -> tuple[int, np.ndarray]:
-    """(index, w) of the apprentice with the largest mixture weight; ties go to the later apprentice."""
-    mixture = history["mixture"]
-    lam, indices = np.asarray(mixture["lambda"]), mixture["indices"]
-    best = max(range(len(indices)), key=lambda j: (round(float(lam[j]), 9), indices[j]))
-    iteration = next(it for it in history["iterations"] if it["index"] == indices[best])
-    return int(iteration["index"]), np.asarray(iteration["w"], dtype=np.float64)
+def transfer_weights(history: dict[str, Any], rule: str) -> tuple[list[int], np.ndarray]:
+    """(the apprentices whose w it comes from, w) by ``rule``: "mean", "largest-lambda" or "last"."""
+    trained = {it["index"]: np.asarray(it["w"], dtype=np.float64) for it in history["iterations"][1:]}
+    if rule == "mean":
+        return list(trained), np.mean([w / np.linalg.norm(w) for w in trained.values()], axis=0)
+    if rule == "last":
+        index = max(trained)
+    else:
+        mixture = history["mixture"]
+        weights = dict(zip(mixture["indices"], np.round(mixture["lambda"], 9), strict=True))
+        index = max(weights, key=lambda i: (weights[i], i))
+    return [index], trained[index]
 
 
 def agent_seed(root_seed: int, method: str, env_id: str) -> int:
@@ -91,7 +102,9 @@ def _train_and_score(
             return done
     reward = LinearReward.for_apprentice(feature_map_of(config), w)
     settings = dataclasses.replace(
-        agent_settings(config.apprentice, config.features.gamma), timesteps=cfg.timesteps
+        agent_settings(config.apprentice, config.features.gamma),
+        timesteps=cfg.timesteps,
+        learning_rate=cfg.learning_rate,
     )
     seed = agent_seed(cfg.seed, method, env_id)
     log(f"transfer: {method} in {env_id}: training from scratch on w = {np.round(reward.w, 3).tolist()}")
@@ -144,16 +157,16 @@ def run_transfer(config: Config, paths: RunPaths, force: bool, log: Log) -> None
         shutil.rmtree(paths.transfer_dir)
     agents = []
     for method in methods:
-        index, w = transfer_weights(load_history(paths.history(method), method))
+        indices, w = transfer_weights(load_history(paths.history(method), method), config.transfer.reward)
         for env_id in config.transfer.envs:
             result = _train_and_score(config, paths, method, env_id, w, log)
-            agents.append({**result, "from_apprentice": index})
+            agents.append({**result, "from_apprentices": indices})
     write_json(
         paths.transfer_results,
         {
             "envs": list(config.transfer.envs),
             "timesteps": config.transfer.timesteps,
-            "which_w": "the apprentice with the largest mixture weight (ties: the later apprentice)",
+            "reward": config.transfer.reward,
             "agents": agents,
         },
     )

@@ -161,10 +161,10 @@ def summary_lines(histories: dict[str, dict]) -> list[str]:
 
 #: What the "Baselines and transfer" section says before its table.
 BASELINES_NOTE = (
-    "Behaviour cloning (BC) copies the demonstrations' actions; each IRL method's reward, the w of its "
-    "apprentice with the largest mixture weight, trains a fresh TD3 + HER agent from scratch in each env "
-    "of [transfer] envs (`make transfer`). Rates with Wilson 95% intervals; under a [demos] goal_region, "
-    "goals inside it (seen in the demonstrations) and outside (unseen) apart."
+    "Behaviour cloning (BC) copies the demonstrations' actions; each IRL method's reward (by default the "
+    "mean of the unit w's its apprentices were trained on, see [transfer] reward) trains a fresh TD3 + HER "
+    "agent from scratch in each env of [transfer] envs (`make transfer`). Rates with Wilson 95% intervals; "
+    "under a [demos] goal_region, goals inside it (seen in the demonstrations) and outside (unseen) apart."
 )
 
 

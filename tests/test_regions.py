@@ -1,0 +1,41 @@
+"""Goal regions (a goal shift) and the seen / unseen split of evaluation episodes."""
+
+import numpy as np
+import pytest
+
+from experts.policies import Scripted
+from experts.rollouts import RolloutRunner
+from experts.seeding import Stream, episode_seeds
+from features.regions import AllOf, GoalRegion
+from irl.config import load_config
+from irl.pipeline.wiring import goal_split
+from tests.conftest import CONFIGS
+
+
+def test_regions_parse_and_contain():
+    region = GoalRegion.parse("y >= 0")
+    assert region == GoalRegion("y", True, 0.0) and str(region) == "y >= 0"
+    goals = np.array([[0.1, 0.05, 0.1], [0.1, -0.05, 0.1]])
+    np.testing.assert_array_equal(region.contains(goals), [True, False])
+    assert GoalRegion.parse("z <= 0.1")(np.array([0.0, 0.0, 0.05]))
+    assert GoalRegion.parse("none") is None
+    for bad in ("y > 0", "w >= 0", "y >= ", "y >= 0 and x <= 0"):
+        with pytest.raises(ValueError):
+            GoalRegion.parse(bad)
+    both = AllOf((GoalRegion("x", True, 0.0), GoalRegion("y", False, 0.0)))
+    assert both(np.array([0.1, -0.1, 0.1])) and not both(np.array([0.1, 0.1, 0.1]))
+
+
+def test_demonstrations_draw_only_region_goals_and_evaluation_splits_seen_from_unseen():
+    config = load_config(CONFIGS / "reach_shift.toml", ["compute.workers=1"])
+    seeds = episode_seeds(Stream.DEMOS, 0, 12)
+    with RolloutRunner("PandaReach-v3", 10, goal_ok=config.demo_goal_filter()) as runner:
+        demos = runner.run(Scripted(), seeds)
+    assert np.all(demos.desired_goal[:, 0, 1] >= 0)
+    with RolloutRunner("PandaReach-v3", 10) as runner:
+        everywhere = runner.run(Scripted(), episode_seeds(Stream.EVALUATION, 0, 40))
+    split = goal_split(config, everywhere)
+    inside = everywhere.desired_goal[:, 0, 1] >= 0
+    assert split["seen"]["episodes"] == inside.sum() and split["unseen"]["episodes"] == (~inside).sum()
+    assert 0 < inside.sum() < 40
+    assert goal_split(load_config(CONFIGS / "reach.toml"), everywhere) is None  # no region, no split
