@@ -92,7 +92,7 @@ $(REPORT): $(P)/report.toml $(EVALUATION)
 	$(IRL) report --run-dir $(RUN)
 
 ## transfer : not in run (minutes): fresh agents on each method's reward in [transfer] envs, then the report
-transfer: $(TRANSFER)
+transfer: $(TRANSFER) $(EVALUATION) $(P)/report.toml
 	$(IRL) report --run-dir $(RUN)
 $(TRANSFER): $(P)/transfer.toml $(LEARNED)
 	$(IRL) transfer --run-dir $(RUN)
