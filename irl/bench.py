@@ -38,7 +38,7 @@ from irl.pipeline.freshness import Log, stage_files
 from irl.pipeline.history import load_history
 from irl.pipeline.learn import run_learn
 from irl.pipeline.records import require
-from irl.pipeline.run import run_pipeline
+from irl.pipeline.run import EXTRA_STAGES, run_pipeline
 from irl.pipeline.rundir import RunPaths, prepare_run
 from irl.pipeline.wiring import agent_settings
 
@@ -291,6 +291,7 @@ def bench_pipeline(config_file: Path, log: Log) -> dict[str, Any]:
         stages = {
             stage: read_json(paths.stamp(stage), "stage stamp", stage)["cost"]
             for stage in stage_files(config, paths)
+            if stage not in EXTRA_STAGES
         }
     parts = [f"{name} {cost['wall_s']:.1f} s / {cost['env_steps']} steps" for name, cost in stages.items()]
     log(f"bench pipeline: {total_s:.1f} s; " + ", ".join(parts))

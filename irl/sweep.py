@@ -24,7 +24,7 @@ from irl.config import load_config
 from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log, stage_status
 from irl.pipeline.records import load_evaluation
-from irl.pipeline.run import run_stage
+from irl.pipeline.run import EXTRA_STAGES, run_stage
 from irl.pipeline.rundir import RunPaths, prepare_run
 
 #: What the task of one seed records in its run folder when it ends.
@@ -108,7 +108,8 @@ def _is_finished(config_path: Path, run_dir: Path, overrides: list[str]) -> bool
         done = read_json(record, "seed result", "sweep").get("status") == "done"
     except UserError:
         return False  # the task will meet the same problem and report it
-    return done and all(state == "up to date" for state in stage_status(config, paths).values())
+    states = stage_status(config, paths)
+    return done and all(states[stage] == "up to date" for stage in states if stage not in EXTRA_STAGES)
 
 
 def _check_reachable(address: str) -> None:
