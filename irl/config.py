@@ -294,10 +294,10 @@ class Config:
 
     def demo_goal_filter(self) -> Any:
         """What the demonstrations' goals must pass: the style's filter and the region (None: anything)."""
-        filters = [
-            f for f in (self.run_style.goal_ok if self.run_style.active else None, self.demo_region) if f
-        ]
-        return None if not filters else filters[0] if len(filters) == 1 else AllOf(tuple(filters))
+        style, region = self.run_style, self.demo_region
+        if region is None:
+            return style.goal_ok if style.active else None
+        return AllOf((style.goal_ok, region)) if style.active else region
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return dataclasses.asdict(self)

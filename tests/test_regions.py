@@ -8,7 +8,7 @@ from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
 from features.regions import AllOf, GoalRegion
 from irl.config import load_config
-from irl.pipeline.wiring import goal_split
+from irl.pipeline.evaluate import true_task_scores
 from tests.conftest import CONFIGS
 
 
@@ -34,8 +34,8 @@ def test_demonstrations_draw_only_region_goals_and_evaluation_splits_seen_from_u
     assert np.all(demos.desired_goal[:, 0, 1] >= 0)
     with RolloutRunner("PandaReach-v3", 10) as runner:
         everywhere = runner.run(Scripted(), episode_seeds(Stream.EVALUATION, 0, 40))
-    split = goal_split(config, everywhere)
+    split = true_task_scores(config, everywhere)["goals"]
     inside = everywhere.desired_goal[:, 0, 1] >= 0
     assert split["seen"]["episodes"] == inside.sum() and split["unseen"]["episodes"] == (~inside).sum()
     assert 0 < inside.sum() < 40
-    assert goal_split(load_config(CONFIGS / "reach.toml"), everywhere) is None  # no region, no split
+    assert "goals" not in true_task_scores(load_config(CONFIGS / "reach.toml"), everywhere)  # no region

@@ -1,5 +1,7 @@
 """The bc stage: the behaviour-cloning baseline, fitted on the same demonstrations the IRL loop reads."""
 
+import dataclasses
+
 from common.files import write_json
 from experts.demos import load_demos
 from irl.config import Config
@@ -18,15 +20,7 @@ def run_bc(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
         return
     cfg = config.bc
     demos = load_demos(paths.demos, env_id=config.run.env_id, horizon=config.run.horizon)
-    settings = BCSettings(
-        net_arch=tuple(cfg.net_arch),
-        learning_rate=cfg.learning_rate,
-        batch_size=cfg.batch_size,
-        epochs=cfg.epochs,
-        patience=cfg.patience,
-        validation_fraction=cfg.validation_fraction,
-        seed=cfg.seed,
-    )
+    settings = BCSettings(**{**dataclasses.asdict(cfg), "net_arch": tuple(cfg.net_arch)})  # [bc] as is
     log(f"bc: fitting an MLP {list(settings.net_arch)} on {len(demos)} demonstrations")
     arrays, record = fit_bc(demos, settings)
     save_bc(paths.bc_policy, arrays)

@@ -20,7 +20,7 @@ from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.history import load_history
 from irl.pipeline.records import load_expert_features, require
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, goal_split, rollout_runner
+from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, rollout_runner
 
 
 def mixture_episodes(
@@ -55,6 +55,25 @@ def mixture_of(components: Sequence[Episodes], lam: np.ndarray, rng: Any) -> Epi
     return Episodes(**arrays)
 
 
+def true_task_scores(config: Config, episodes: Episodes, split: bool = True) -> dict[str, Any]:
+    """Success and return with their intervals; in a style run the style metrics; under a [demos]
+    goal_region (and ``split``) the same again under ``goals`` for the goals inside it ("seen" in the
+    demonstrations) and outside ("unseen"), a side with no evaluated goal left out."""
+    entry: dict[str, Any] = summarise_true_task(episodes.final_success, episodes.returns)
+    style = config.run_style
+    if style.active:
+        entry["style"] = summarise_style(style, episodes.achieved_goal, episodes.desired_goal)
+    region = config.demo_region
+    if split and region is not None:
+        inside = region.contains(episodes.desired_goal[:, 0])
+        entry["goals"] = {
+            part: true_task_scores(config, episodes.take(np.flatnonzero(mask)), split=False)
+            for part, mask in (("seen", inside), ("unseen", ~inside))
+            if mask.any()
+        }
+    return entry
+
+
 class Scoreboard:
     """True-task scores, style metrics (in a style run) and end-effector paths of every policy, by name.
 
@@ -83,20 +102,17 @@ class Scoreboard:
         estimate = estimate_feature_expectations(features_of(episodes, self.feature_map), self.gamma)
         entry = {
             "kind": kind,
-            **summarise_true_task(episodes.final_success, episodes.returns),
+            **true_task_scores(self.config, episodes),
             "mu": estimate.mu.tolist(),
             "mu_distance": float(np.linalg.norm(estimate.mu - self.mu_expert)),
             "train_env_steps": int(train_steps),
             **extra,
         }
         kept = ""
-        if self.style.active:
-            entry["style"] = summarise_style(self.style, episodes.achieved_goal, episodes.desired_goal)
+        if "style" in entry:
             kept = f", {self.style.name} violated in {entry['style']['violation_rate']:.1%}"
-        split = goal_split(self.config, episodes)
-        if split is not None:
-            entry["goals"] = split
-            kept += "".join(f", {part} goals {s['success_rate']:.3f}" for part, s in split.items())
+        for part, scores in entry.get("goals", {}).items():
+            kept += f", {part} goals {scores['success_rate']:.3f}"
         self.scores[name] = entry
         # Every episode's path is kept; the report chooses how many to draw ([report] path_episodes).
         self.paths[f"{name}/achieved_goal"] = episodes.achieved_goal.astype(np.float32)

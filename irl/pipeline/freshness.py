@@ -116,8 +116,11 @@ class StageStamp:
         """True (after saying so) when the stage need not run."""
         if force or self.state() != "up to date":
             return False
-        log(f"{self.stage}: up to date ({self.files.outputs[0]}); use --force to rerun")
+        self.say_up_to_date(log)
         return True
+
+    def say_up_to_date(self, log: Log) -> None:
+        log(f"{self.stage}: up to date ({self.files.outputs[0]}); use --force to rerun")
 
     def record(self) -> None:
         """Mark the stage finished from the inputs seen at the start and the outputs now on disk, with

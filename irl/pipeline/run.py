@@ -35,7 +35,7 @@ def run_stage(stage: str, config: Config, paths: RunPaths, force: bool, log: Log
     stamps = [StageStamp(name, config, paths) for name in names]
     if not force and all(stamp.state() == "up to date" for stamp in stamps):
         for stamp in stamps:
-            stamp.skip(force, log)
+            stamp.say_up_to_date(log)
         return
     module, function = {**STAGES, **EXTRA_STAGES}[stage]
     getattr(importlib.import_module(module), function)(config, paths, force, log, **options)

@@ -26,17 +26,16 @@ from typing import Any
 import numpy as np
 
 from common.files import make_staging_dir, read_json, to_json, write_json
-from experts.episodes import Episodes
+from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
 from features import LinearReward
 from irl.config import Config
-from irl.maths.stats import summarise_true_task
-from irl.maths.style import summarise_style
+from irl.pipeline.evaluate import true_task_scores
 from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.history import load_history
 from irl.pipeline.records import require
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import agent_settings, feature_map_of, goal_filter, goal_split, rollout_runner
+from irl.pipeline.wiring import agent_settings, feature_map_of, goal_filter, rollout_runner
 
 
 def transfer_weights(history: dict[str, Any], rule: str) -> tuple[list[int], np.ndarray]:
@@ -59,25 +58,14 @@ def agent_seed(root_seed: int, method: str, env_id: str) -> int:
     return int(np.random.SeedSequence([root_seed, *text]).generate_state(1)[0])
 
 
-def score(config: Config, episodes: Episodes) -> dict[str, Any]:
-    """True-task summary, style metrics and the seen / unseen split of one policy's episodes."""
-    entry: dict[str, Any] = summarise_true_task(episodes.final_success, episodes.returns)
-    style = config.run_style
-    if style.active:
-        entry["style"] = summarise_style(style, episodes.achieved_goal, episodes.desired_goal)
-    split = goal_split(config, episodes)
-    if split is not None:
-        entry["goals"] = split
-    return entry
-
-
 def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
     """Everything a transferred agent depends on, as a digest: a finished agent is reused only if equal."""
+    sections = config.to_dict()
     record = {
         "method": method,
         "env_id": env_id,
         "w": np.round(w, 9).tolist(),
-        "config": {k: config.to_dict()[k] for k in ("run", "style", "features", "apprentice", "transfer")},
+        "config": {k: sections[k] for k in ("run", "style", "features", "apprentice", "transfer")},
         "style": config.expert.style,
         "episodes": config.evaluate.episodes,
         "region": config.demos.goal_region,
@@ -86,13 +74,14 @@ def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
 
 
 def _train_and_score(
-    config: Config, paths: RunPaths, method: str, env_id: str, w: np.ndarray, log: Log
+    config: Config, paths: RunPaths, method: str, w: np.ndarray, runner: RolloutRunner, log: Log
 ) -> dict[str, Any]:
-    """Train one agent from scratch on w . phi in ``env_id`` and score it; its folder appears whole."""
+    """Train one agent from scratch on w . phi in the env of ``runner`` and score it there; its folder
+    appears whole."""
     from experts.policies import Saved
     from experts.training import save_model, train
 
-    cfg, run = config.transfer, config.run
+    cfg, run, env_id = config.transfer, config.run, runner.env_id
     folder = paths.transfer_agent(method, env_id)
     key = _agent_key(config, method, env_id, w)
     if (folder / "metrics.json").is_file():
@@ -122,8 +111,7 @@ def _train_and_score(
     staging = make_staging_dir(folder)
     save_model(model, staging / "model.zip")
     seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
-    with rollout_runner(config, env_id=env_id) as runner:
-        episodes = runner.run(Saved(staging / "model.zip"), seeds)
+    episodes = runner.run(Saved(staging / "model.zip"), seeds)
     result = {
         "key": key,
         "method": method,
@@ -131,7 +119,7 @@ def _train_and_score(
         "seed": seed,
         "w": reward.w.tolist(),
         **metrics,
-        **score(config, episodes),
+        **true_task_scores(config, episodes),
         "wall_s": round(time.perf_counter() - start, 3),
     }
     (staging / "metrics.json").write_text(to_json(result), encoding="utf-8")
@@ -155,12 +143,15 @@ def run_transfer(config: Config, paths: RunPaths, force: bool, log: Log) -> None
         return
     if force and paths.transfer_dir.exists():
         shutil.rmtree(paths.transfer_dir)
+    rewards = {
+        m: transfer_weights(load_history(paths.history(m), m), config.transfer.reward) for m in methods
+    }
     agents = []
-    for method in methods:
-        indices, w = transfer_weights(load_history(paths.history(method), method), config.transfer.reward)
-        for env_id in config.transfer.envs:
-            result = _train_and_score(config, paths, method, env_id, w, log)
-            agents.append({**result, "from_apprentices": indices})
+    for env_id in config.transfer.envs:  # one pool of rollout workers per env, for all its agents
+        with rollout_runner(config, env_id=env_id) as runner:
+            for method, (indices, w) in rewards.items():
+                result = _train_and_score(config, paths, method, w, runner, log)
+                agents.append({**result, "from_apprentices": indices})
     write_json(
         paths.transfer_results,
         {

@@ -6,7 +6,7 @@ that need them, so a stage that only reads files (features, report) starts witho
 
 import contextlib
 from collections.abc import Iterator
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,8 +14,6 @@ from common.files import read_json
 from experts.episodes import Episodes
 from features import FeatureMap, get_feature_map
 from irl.config import AgentConfig, Config
-from irl.maths.stats import summarise_true_task
-from irl.maths.style import summarise_style
 from irl.pipeline.rundir import RunPaths
 
 if TYPE_CHECKING:
@@ -76,25 +74,6 @@ def rollout_runner(config: Config, env_id: str | None = None, demo_goals: bool =
     if own and _shared.active:
         _shared.runner = runner
     return runner
-
-
-def goal_split(config: Config, episodes: Episodes) -> dict[str, dict[str, Any]] | None:
-    """Under a [demos] goal_region: success and return (and style metrics) on the goals inside it
-    ("seen" in the demonstrations) and outside ("unseen"); None without a region."""
-    region = config.demo_region
-    if region is None:
-        return None
-    inside = region.contains(episodes.desired_goal[:, 0])
-    split = {}
-    for part, mask in (("seen", inside), ("unseen", ~inside)):
-        if not mask.any():
-            continue  # every evaluated goal on one side of the region
-        chosen = episodes.take(np.flatnonzero(mask))
-        entry: dict[str, Any] = summarise_true_task(chosen.final_success, chosen.returns)
-        if config.run_style.active:
-            entry["style"] = summarise_style(config.run_style, chosen.achieved_goal, chosen.desired_goal)
-        split[part] = entry
-    return split
 
 
 class _SharedRunner:
