@@ -206,7 +206,7 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
 ):
     import shutil
 
-    from irl.pipeline.transfer import transfer_weights
+    from irl.pipeline.transfer import TRUE_REWARD, transfer_weights
 
     run = tmp_path / "run"
     shutil.copytree(smoke_run, run)
@@ -215,25 +215,31 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
     assert main(["transfer", "--run-dir", str(run), *tiny]) == 0
     results = json.loads((run / "transfer/results.json").read_text())
     agents = {(a["method"], a["env_id"]): a for a in results["agents"]}
-    assert set(agents) == {(m, e) for m in ("max-margin", "projection") for e in results["envs"]}
-    for (method, _), agent in agents.items():
+    methods = ("max-margin", "projection", TRUE_REWARD)
+    assert set(agents) == {(m, e) for m in methods for e in results["envs"]}
+    for env in results["envs"]:  # the yardstick: the task's sparse reward, success - 1, over the same map
+        assert agents[TRUE_REWARD, env]["w"] == [1.0, 0.0, 0.0, 0.0]
+        assert agents[TRUE_REWARD, env]["from_apprentices"] == []
+    for (method, _), agent in ((k, a) for k, a in agents.items() if k[0] != TRUE_REWARD):
         history = json.loads((run / f"irl/{method}/history.json").read_text())
         indices, w = transfer_weights(history, "mean")
         every_apprentice = [it["index"] for it in history["iterations"][1:]]
         assert agent["from_apprentices"] == indices == every_apprentice and agent["timesteps"] == 120
         assert agent["reused_transitions"] == 0  # from scratch: no buffer, no warm start
         assert agent["w"] == pytest.approx((w / np.linalg.norm(w)).tolist())
-    assert len({a["seed"] for a in agents.values()}) == 4  # a seed of its own for each agent
+    assert len({a["seed"] for a in agents.values()}) == 6  # a seed of its own for each agent
     assert (run / "transfer/max-margin/PandaReachJoints-v3/model.zip").is_file()
     # An interrupted stage keeps its finished agents: without its results file, nothing is retrained.
     (run / "transfer/results.json").unlink()
     capsys.readouterr()
     assert main(["transfer", "--run-dir", str(run)]) == 0
-    assert capsys.readouterr().err.count("finished earlier; reused") == 4
+    assert capsys.readouterr().err.count("finished earlier; reused") == 6
     assert main(["report", "--run-dir", str(run)]) == 0
     markdown = (run / "report/report.md").read_text()
     assert "| max-margin reward -> fresh agent | PandaReachJoints-v3 | all |" in markdown
     assert "| bc | PandaReachJoints-v3 | all | cannot act" in markdown
+    assert "| true reward -> fresh agent (yardstick) | PandaReachJoints-v3 | all |" in markdown
+    assert "the same learner on the true reward reaches in PandaReach-v3" in markdown
 
 
 def test_transfer_weights_by_each_rule():
@@ -248,3 +254,26 @@ def test_transfer_weights_by_each_rule():
     assert indices == [1, 2, 3] and w == pytest.approx([1 / 3, 0.0])
     history["mixture"]["lambda"] = [1 / 3, 1 / 3, 1 / 3]  # MWAL's uniform mixture: the later apprentice
     assert transfer_weights(history, "largest-lambda")[0] == [3]
+
+
+@pytest.mark.parametrize("name", ["reach.toml", "reach_above.toml", "reach_avoid.toml"])
+def test_the_yardstick_agent_learns_the_true_reward_up_to_scale(name):
+    from features import LinearReward
+    from irl.config import load_config
+    from irl.pipeline.transfer import true_reward_weights
+    from irl.pipeline.wiring import feature_map_of
+
+    config = load_config(ROOT / "configs" / name)
+    feature_map = feature_map_of(config)
+    reward = LinearReward.for_apprentice(feature_map, true_reward_weights(config))
+    rng = np.random.default_rng(0)
+    desired = rng.uniform([-0.15, -0.15, 0.0], [0.15, 0.15, 0.3], size=(2000, 3))
+    achieved = desired + rng.normal(scale=0.08, size=desired.shape)
+    style = config.run_style
+    if style.active:
+        true = style.true_reward(achieved, desired, threshold=0.05)
+    else:
+        true = -(np.linalg.norm(achieved - desired, axis=-1) >= 0.05).astype(float)  # the env's reward
+    scale = np.linalg.norm(true_reward_weights(config))
+    assert (true == 0).any() and (true < -1).any() == style.active  # both kinds of state are drawn
+    np.testing.assert_allclose(reward(achieved, desired) * scale, true, atol=1e-12)

@@ -13,6 +13,11 @@ from a reacher), trains no reacher from scratch (success 0.005, 0.010, 0.000). T
 is the mean of the unit w's of every apprentice: it keeps what each step of the loop added, and for
 MWAL it is the average strategy of the reward player, the game's approximate equilibrium reward.
 ``"largest-lambda"`` (ties: the later apprentice) and ``"last"`` are the alternatives.
+
+The yardstick. Beside the methods' agents, each env gets one more trained the same way on the *true*
+reward over the same map (the task's sparse reward, plus the style's cost in a style run: r* = w* . phi
++ c, unit-normalised like every w here). What a recovered reward is worth is read against it: a fresh
+agent that fails where the true reward's agent also fails shows the learner's limit, not the reward's.
 """
 
 import dataclasses
@@ -52,6 +57,19 @@ def transfer_weights(history: dict[str, Any], rule: str) -> tuple[list[int], np.
     return [index], trained[index]
 
 
+#: The key of the yardstick agent, trained on the true reward, in ``transfer/`` and its results.
+TRUE_REWARD = "true-reward"
+
+
+def true_reward_weights(config: Config) -> np.ndarray:
+    """w of the true reward over the run's feature map: success - 1 is the task's sparse reward
+    (``phi[0]`` is the success indicator), and a style adds its cost on its feature (w*)."""
+    dim = feature_map_of(config).dim
+    if config.run_style.active:
+        return config.run_style.true_weights(dim - 1)[0]
+    return np.eye(dim)[0]
+
+
 def agent_seed(root_seed: int, method: str, env_id: str) -> int:
     """A transferred agent's training seed: its own, distinct from every apprentice's."""
     text = f"transfer/{method}/{env_id}".encode()
@@ -61,11 +79,15 @@ def agent_seed(root_seed: int, method: str, env_id: str) -> int:
 def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
     """Everything a transferred agent depends on, as a digest: a finished agent is reused only if equal."""
     sections = config.to_dict()
+    learner = {k: sections["transfer"][k] for k in ("timesteps", "learning_rate", "seed")}
     record = {
         "method": method,
         "env_id": env_id,
-        "w": np.round(w, 9).tolist(),
-        "config": {k: sections[k] for k in ("run", "style", "features", "apprentice", "transfer")},
+        "w": np.round(w, 9).tolist(),  # [transfer] envs and reward only choose which agents there are
+        "config": {
+            **{k: sections[k] for k in ("run", "style", "features", "apprentice")},
+            "transfer": learner,
+        },
         "style": config.expert.style,
         "episodes": config.evaluate.episodes,
         "region": config.demos.goal_region,
@@ -134,7 +156,8 @@ def _train_and_score(
 
 
 def run_transfer(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
-    """Every method's reward, a fresh agent per env of [transfer] envs -> ``transfer/results.json``."""
+    """Every method's reward and the true one, a fresh agent each per env of [transfer] envs ->
+    ``transfer/results.json``."""
     methods = list(config.irl.methods)
     for method in methods:
         require(paths.history(method), f"learn --method {method}")
@@ -146,6 +169,7 @@ def run_transfer(config: Config, paths: RunPaths, force: bool, log: Log) -> None
     rewards = {
         m: transfer_weights(load_history(paths.history(m), m), config.transfer.reward) for m in methods
     }
+    rewards[TRUE_REWARD] = ([], true_reward_weights(config))
     agents = []
     for env_id in config.transfer.envs:  # one pool of rollout workers per env, for all its agents
         with rollout_runner(config, env_id=env_id) as runner:

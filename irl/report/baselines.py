@@ -1,9 +1,18 @@
 """The report's "Baselines and transfer" section: behaviour cloning, each method's mixture, and the agents
-each recovered reward trained from scratch, side by side, in every env and on seen and unseen goals."""
+each recovered reward trained from scratch, side by side, in every env and on seen and unseen goals, with
+the agent the true reward trained the same way as the yardstick."""
 
 from typing import Any
 
 BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this env takes 7 joint-angle steps"
+#: ``transfer/results.json``'s method key of the agent trained on the true reward (the stage's TRUE_REWARD).
+TRUE_REWARD = "true-reward"
+
+
+def _agent_label(method: str) -> str:
+    if method == TRUE_REWARD:
+        return "true reward -> fresh agent (yardstick)"
+    return f"{method} reward -> fresh agent"
 
 
 def _ci(entry: dict[str, Any], rate: str, ci: str) -> str:
@@ -63,8 +72,9 @@ def baseline_rows(
                 ["bc", env, "all", BC_CANNOT_ACT if "Joints" in env else "not evaluated", *([""] * style), ""]
             )
         for agent in (a for a in transfer["agents"] if a["env_id"] == env):
-            label = f"{agent['method']} reward -> fresh agent"
-            rows += _goal_rows(label, env, agent, f"{agent['timesteps']} env steps", style)
+            rows += _goal_rows(
+                _agent_label(agent["method"]), env, agent, f"{agent['timesteps']} env steps", style
+            )
     return rows
 
 
@@ -89,12 +99,19 @@ def baseline_finding(
     if "unseen" in policies["bc"].get("goals", {}):
         text += f"; on unseen goals BC reaches {rate(policies['bc']['goals']['unseen'])}"
     if transfer is not None:
-        parts = [
-            f"{a['method']} in {a['env_id']} {rate(a)}"
-            + (f" (unseen goals {rate(a['goals']['unseen'])})" if "unseen" in a.get("goals", {}) else "")
-            for a in transfer["agents"]
-        ]
-        text += "; fresh agents trained from scratch on the recovered rewards reach " + ", ".join(parts)
+
+        def agents(true_reward: bool) -> str:
+            return ", ".join(
+                ("" if true_reward else f"{a['method']} ")
+                + f"in {a['env_id']} {rate(a)}"
+                + (f" (unseen goals {rate(a['goals']['unseen'])})" if "unseen" in a.get("goals", {}) else "")
+                for a in transfer["agents"]
+                if (a["method"] == TRUE_REWARD) == true_reward
+            )
+
+        text += "; fresh agents trained from scratch on the recovered rewards reach " + agents(False)
         if any("Joints" in env for env in transfer["envs"]):
             text += ", where BC cannot act at all"
+        if any(a["method"] == TRUE_REWARD for a in transfer["agents"]):
+            text += "; the same learner on the true reward reaches " + agents(True)
     return text + "."
