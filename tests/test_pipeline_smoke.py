@@ -91,7 +91,9 @@ def test_report_table_lists_every_policy(smoke_run):
     assert rows[0].startswith("| policy | success (95% CI) | return (95% CI) | norm. success")
     rows = rows[:1] + rows[2:]  # without the |---| line
     # Baselines and transfer: expert, BC (its cost in epochs, not env steps) and each mixture.
-    assert "## Baselines and transfer" in markdown and "Behaviour cloning reaches" in markdown
+    assert (
+        "## Baselines and transfer" in markdown and "Success in PandaReach-v3: behaviour cloning " in markdown
+    )
     assert baselines[0] == "| policy | env | goals | success (95% CI) | training cost |"
     bc_row = next(r for r in baselines if r.startswith("| bc |"))
     assert "| PandaReach-v3 | all |" in bc_row and "epochs" in bc_row and "env steps" not in bc_row
@@ -206,7 +208,8 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
 ):
     import shutil
 
-    from irl.pipeline.transfer import TRUE_REWARD, transfer_weights
+    from irl.pipeline.rundir import TRUE_REWARD_AGENT
+    from irl.pipeline.transfer import transfer_weights
 
     run = tmp_path / "run"
     shutil.copytree(smoke_run, run)
@@ -215,12 +218,12 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
     assert main(["transfer", "--run-dir", str(run), *tiny]) == 0
     results = json.loads((run / "transfer/results.json").read_text())
     agents = {(a["method"], a["env_id"]): a for a in results["agents"]}
-    methods = ("max-margin", "projection", TRUE_REWARD)
+    methods = ("max-margin", "projection", TRUE_REWARD_AGENT)
     assert set(agents) == {(m, e) for m in methods for e in results["envs"]}
     for env in results["envs"]:  # the yardstick: the task's sparse reward, success - 1, over the same map
-        assert agents[TRUE_REWARD, env]["w"] == [1.0, 0.0, 0.0, 0.0]
-        assert agents[TRUE_REWARD, env]["from_apprentices"] == []
-    for (method, _), agent in ((k, a) for k, a in agents.items() if k[0] != TRUE_REWARD):
+        assert agents[TRUE_REWARD_AGENT, env]["w"] == [1.0, 0.0, 0.0, 0.0]
+        assert agents[TRUE_REWARD_AGENT, env]["from_apprentices"] == []
+    for (method, _), agent in ((k, a) for k, a in agents.items() if k[0] != TRUE_REWARD_AGENT):
         history = json.loads((run / f"irl/{method}/history.json").read_text())
         indices, w = transfer_weights(history, "mean")
         every_apprentice = [it["index"] for it in history["iterations"][1:]]
@@ -239,7 +242,7 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
     assert "| max-margin reward -> fresh agent | PandaReachJoints-v3 | all |" in markdown
     assert "| bc | PandaReachJoints-v3 | all | cannot act" in markdown
     assert "| true reward -> fresh agent (yardstick) | PandaReachJoints-v3 | all |" in markdown
-    assert "the same learner on the true reward reaches in PandaReach-v3" in markdown
+    assert "the same learner on the true reward: in PandaReach-v3 " in markdown
 
 
 def test_transfer_weights_by_each_rule():

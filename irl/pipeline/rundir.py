@@ -34,6 +34,11 @@ STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
 APPRENTICE_MODEL = "apprentice.zip"
 
 
+#: The yardstick agent's name where a method's would be (``transfer/<name>/<env>/``, its results'
+#: ``method``): the agent ``irl transfer`` trains on the true reward.
+TRUE_REWARD_AGENT = "true-reward"
+
+
 @dataclass(frozen=True)
 class RunPaths:
     root: Path

@@ -39,7 +39,7 @@ from irl.pipeline.evaluate import true_task_scores
 from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.history import load_history
 from irl.pipeline.records import require
-from irl.pipeline.rundir import RunPaths
+from irl.pipeline.rundir import TRUE_REWARD_AGENT, RunPaths
 from irl.pipeline.wiring import agent_settings, feature_map_of, goal_filter, rollout_runner
 
 
@@ -55,10 +55,6 @@ def transfer_weights(history: dict[str, Any], rule: str) -> tuple[list[int], np.
         weights = dict(zip(mixture["indices"], np.round(mixture["lambda"], 9), strict=True))
         index = max(weights, key=lambda i: (weights[i], i))
     return [index], trained[index]
-
-
-#: The key of the yardstick agent, trained on the true reward, in ``transfer/`` and its results.
-TRUE_REWARD = "true-reward"
 
 
 def true_reward_weights(config: Config) -> np.ndarray:
@@ -169,7 +165,7 @@ def run_transfer(config: Config, paths: RunPaths, force: bool, log: Log) -> None
     rewards = {
         m: transfer_weights(load_history(paths.history(m), m), config.transfer.reward) for m in methods
     }
-    rewards[TRUE_REWARD] = ([], true_reward_weights(config))
+    rewards[TRUE_REWARD_AGENT] = ([], true_reward_weights(config))
     agents = []
     for env_id in config.transfer.envs:  # one pool of rollout workers per env, for all its agents
         with rollout_runner(config, env_id=env_id) as runner:

@@ -4,13 +4,13 @@ the agent the true reward trained the same way as the yardstick."""
 
 from typing import Any
 
+from irl.pipeline.rundir import TRUE_REWARD_AGENT
+
 BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this env takes 7 joint-angle steps"
-#: ``transfer/results.json``'s method key of the agent trained on the true reward (the stage's TRUE_REWARD).
-TRUE_REWARD = "true-reward"
 
 
 def _agent_label(method: str) -> str:
-    if method == TRUE_REWARD:
+    if method == TRUE_REWARD_AGENT:
         return "true reward -> fresh agent (yardstick)"
     return f"{method} reward -> fresh agent"
 
@@ -88,16 +88,18 @@ def baseline_finding(
 
     def rate(entry: dict[str, Any]) -> str:
         lo, hi = entry["success_ci95"]
-        return f"{entry['success_rate']:.2f} ({lo:.2f}-{hi:.2f})"
+        text = f"{entry['success_rate']:.2f} ({lo:.2f}-{hi:.2f})"
+        if "style" in entry:
+            text += f" / {entry['style']['violation_rate']:.2f}"
+        return text
 
     mixtures = ", ".join(
         f"{m} {rate(policies[f'{m}/mixture'])}" for m in methods if f"{m}/mixture" in policies
     )
-    text = (
-        f"Behaviour cloning reaches {rate(policies['bc'])} of goals in {env_id}, the IRL mixtures {mixtures}"
-    )
+    measure = "Success / style violation" if "style" in policies["bc"] else "Success"
+    text = f"{measure} in {env_id}: behaviour cloning {rate(policies['bc'])}, the IRL mixtures {mixtures}"
     if "unseen" in policies["bc"].get("goals", {}):
-        text += f"; on unseen goals BC reaches {rate(policies['bc']['goals']['unseen'])}"
+        text += f"; on unseen goals BC {rate(policies['bc']['goals']['unseen'])}"
     if transfer is not None:
 
         def agents(true_reward: bool) -> str:
@@ -106,12 +108,12 @@ def baseline_finding(
                 + f"in {a['env_id']} {rate(a)}"
                 + (f" (unseen goals {rate(a['goals']['unseen'])})" if "unseen" in a.get("goals", {}) else "")
                 for a in transfer["agents"]
-                if (a["method"] == TRUE_REWARD) == true_reward
+                if (a["method"] == TRUE_REWARD_AGENT) == true_reward
             )
 
-        text += "; fresh agents trained from scratch on the recovered rewards reach " + agents(False)
+        text += "; fresh agents trained from scratch on the recovered rewards: " + agents(False)
         if any("Joints" in env for env in transfer["envs"]):
             text += ", where BC cannot act at all"
-        if any(a["method"] == TRUE_REWARD for a in transfer["agents"]):
-            text += "; the same learner on the true reward reaches " + agents(True)
+        if any(a["method"] == TRUE_REWARD_AGENT for a in transfer["agents"]):
+            text += "; the same learner on the true reward: " + agents(True)
     return text + "."

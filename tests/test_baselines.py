@@ -1,0 +1,56 @@
+"""The report's baselines and transfer section, from hand-written evaluation and transfer records."""
+
+from irl.report.baselines import BC_CANNOT_ACT, baseline_finding, baseline_rows
+
+
+def _entry(success: float, violation: float, **extra) -> dict:
+    style = {"violation_rate": violation, "violation_ci95": [violation / 2, violation + 0.05]}
+    return {"success_rate": success, "success_ci95": [success - 0.05, success], "style": style, **extra}
+
+
+EVALUATION = {
+    "style": "avoid",
+    "policies": {
+        "expert": _entry(1.0, 0.01, train_env_steps=0),
+        "bc": _entry(0.99, 0.07, kind="bc", train_epochs=181, train_wall_s=2.1),
+        "max-margin/mixture": _entry(0.95, 0.12, train_env_steps=29000),
+    },
+}
+TRANSFER = {
+    "envs": ["PandaReach-v3", "PandaReachJoints-v3"],
+    "agents": [
+        {**_entry(0.98, 0.13), "method": "max-margin", "env_id": "PandaReach-v3", "timesteps": 30000},
+        {**_entry(0.69, 0.01), "method": "true-reward", "env_id": "PandaReach-v3", "timesteps": 30000},
+        {**_entry(0.40, 0.20), "method": "max-margin", "env_id": "PandaReachJoints-v3", "timesteps": 30000},
+    ],
+}
+
+
+def test_rows_name_the_yardstick_and_say_why_bc_has_no_numbers_in_joint_control():
+    rows = baseline_rows(EVALUATION, TRANSFER, ["max-margin"], "PandaReach-v3")
+    labels = [(row[0], row[1]) for row in rows]
+    assert labels == [
+        ("expert", "PandaReach-v3"),
+        ("bc", "PandaReach-v3"),
+        ("max-margin/mixture", "PandaReach-v3"),
+        ("max-margin reward -> fresh agent", "PandaReach-v3"),
+        ("true reward -> fresh agent (yardstick)", "PandaReach-v3"),
+        ("bc", "PandaReachJoints-v3"),
+        ("max-margin reward -> fresh agent", "PandaReachJoints-v3"),
+    ]
+    assert rows[4][3:] == ["0.690 (0.640-0.690)", "0.010 (0.005-0.060)", "30000 env steps"]
+    assert rows[5][3] == BC_CANNOT_ACT
+
+
+def test_the_finding_gives_success_and_violation_and_keeps_the_yardstick_apart():
+    text = baseline_finding(EVALUATION, TRANSFER, ["max-margin"], "PandaReach-v3")
+    assert text.startswith(
+        "Success / style violation in PandaReach-v3: behaviour cloning 0.99 (0.94-0.99) / 0.07"
+    )
+    assert "the IRL mixtures max-margin 0.95 (0.90-0.95) / 0.12" in text
+    recovered, yardstick = text.split("; the same learner on the true reward: ")
+    assert (
+        "max-margin in PandaReach-v3 0.98 (0.93-0.98) / 0.13" in recovered and "true-reward" not in recovered
+    )
+    assert "where BC cannot act at all" in recovered
+    assert yardstick == "in PandaReach-v3 0.69 (0.64-0.69) / 0.01."
