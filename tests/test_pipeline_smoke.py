@@ -243,6 +243,13 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
     assert "| bc | PandaReachJoints-v3 | all | cannot act" in markdown
     assert "| true reward -> fresh agent (yardstick) | PandaReachJoints-v3 | all |" in markdown
     assert "the same learner on the true reward: in PandaReach-v3 " in markdown
+    # [transfer] envs only choose which agents exist: one env fewer retrains none of the rest.
+    capsys.readouterr()
+    assert main(["transfer", "--run-dir", str(run), "--set", 'transfer.envs=["PandaReach-v3"]']) == 0
+    assert capsys.readouterr().err.count("finished earlier; reused") == 3
+    assert [a["env_id"] for a in json.loads((run / "transfer/results.json").read_text())["agents"]] == [
+        "PandaReach-v3"
+    ] * 3
 
 
 def test_transfer_weights_by_each_rule():
