@@ -85,6 +85,13 @@ def markdown_table(rows: list[list[str]], header: tuple[str, ...] = COLUMNS) -> 
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
+def html_table(rows: list[list[str]], header: tuple[str, ...]) -> str:
+    esc = html.escape
+    head = "".join(f"<th>{esc(c)}</th>" for c in header)
+    body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
 def style_finding(evaluation: dict[str, Any], methods: list[str]) -> str | None:
     """One sentence with the numbers of a style run: task-only agent, expert, each method's mixture."""
     style = evaluation.get("style", "none")
@@ -187,11 +194,8 @@ def _baselines_html(baselines) -> str:  # noqa: ANN001
         return ""
     esc = html.escape
     header, rows, finding = baselines
-    head = "".join(f"<th>{esc(c)}</th>" for c in header)
-    body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rows)
     lead = f"<p><b>{esc(finding)}</b></p>" if finding else ""
-    table = f"<table><tr>{head}</tr>{body}</table>"
-    return f"<h2>Baselines and transfer</h2>{lead}<p>{esc(BASELINES_NOTE)}</p>{table}"
+    return f"<h2>Baselines and transfer</h2>{lead}<p>{esc(BASELINES_NOTE)}</p>{html_table(rows, header)}"
 
 
 def markdown_document(
@@ -222,9 +226,7 @@ def html_document(
     rows, summary, figures, config_text, versions, evaluation, out: Path, finding=None, baselines=None
 ) -> str:  # noqa: ANN001
     esc = html.escape
-    head = "".join(f"<th>{esc(c)}</th>" for c in columns(evaluation))
     lead = f"<p><b>{esc(finding)}</b></p>" if finding else ""
-    body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rows)
     images = "".join(
         f"<h3>{esc(title)}</h3><img alt='{esc(title)}' src='data:image/png;base64,"
         f"{base64.b64encode((out / name).read_bytes()).decode()}'>"
@@ -235,7 +237,7 @@ def html_document(
 <p>True-task evaluation over {evaluation["episodes"]} deterministic episodes per policy on seeds disjoint from
 training; success = end-effector within 5 cm of the goal at the last step. Normalised scores are
 (score - random) / (expert - random).</p>
-<table><tr>{head}</tr>{body}</table>
+{html_table(rows, columns(evaluation))}
 {_baselines_html(baselines)}
 <h2>IRL runs</h2><p>{esc(BOUNDS_NOTE)}</p><ul>{"".join(f"<li>{esc(s)}</li>" for s in summary)}</ul>
 <h2>Figures</h2>{images}
