@@ -292,12 +292,17 @@ class Config:
         """[demos] goal_region (None: the whole workspace)."""
         return GoalRegion.parse(self.demos.goal_region)
 
+    def goal_filter(self) -> Any:
+        """The goals every env of the run may draw: those its style can be kept for (None: all)."""
+        style = self.run_style
+        return style.goal_ok if style.active else None
+
     def demo_goal_filter(self) -> Any:
         """What the demonstrations' goals must pass: the style's filter and the region (None: anything)."""
-        style, region = self.run_style, self.demo_region
+        run_filter, region = self.goal_filter(), self.demo_region
         if region is None:
-            return style.goal_ok if style.active else None
-        return AllOf((style.goal_ok, region)) if style.active else region
+            return run_filter
+        return region if run_filter is None else AllOf((run_filter, region))
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return dataclasses.asdict(self)

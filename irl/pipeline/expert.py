@@ -17,7 +17,7 @@ from irl.maths.stats import summarise_true_task
 from irl.maths.style import summarise_style
 from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import agent_settings, feature_map_of, goal_filter, rollout_runner
+from irl.pipeline.wiring import agent_settings, feature_map_of, rollout_runner
 
 
 def true_reward(config: Config) -> LinearReward | None:
@@ -73,7 +73,7 @@ def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
                 run.seed,
                 Stream.EXPERT_TRAIN,
                 reward_fn=reward,
-                goal_ok=goal_filter(config),
+                goal_ok=config.goal_filter(),
                 check=periodic_check(config, runner, Path(tmp) / "check.zip"),
             )
             save_model(model, paths.expert_model)

@@ -49,7 +49,6 @@ from irl.pipeline.wiring import (
     apprentice_seed,
     feature_map_of,
     features_of,
-    goal_filter,
     rollout_runner,
 )
 
@@ -154,7 +153,7 @@ class MethodRun:
             init_from=parent_model,
             early_stop=self.early_stop(reward),
             replay=self.replayed_episodes() if parent is None else None,
-            goal_ok=goal_filter(self.config),
+            goal_ok=self.config.goal_filter(),
         )
         if metrics["stopped_early"]:
             self.log(

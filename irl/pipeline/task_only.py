@@ -8,7 +8,7 @@ from experts.seeding import Stream
 from irl.config import Config
 from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import agent_settings, goal_filter
+from irl.pipeline.wiring import agent_settings
 
 
 def run_task_only(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
@@ -32,7 +32,7 @@ def run_task_only(config: Config, paths: RunPaths, force: bool, log: Log) -> Non
     log(f"task-only: training {settings.algo.upper()} + HER on the task reward ({settings.timesteps} steps)")
     start = time.perf_counter()
     model, metrics = train(
-        settings, run.env_id, run.horizon, run.seed, Stream.TASK_ONLY_TRAIN, goal_ok=goal_filter(config)
+        settings, run.env_id, run.horizon, run.seed, Stream.TASK_ONLY_TRAIN, goal_ok=config.goal_filter()
     )
     save_model(model, paths.task_only_model)
     write_json(

@@ -40,7 +40,7 @@ from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.history import load_history
 from irl.pipeline.records import require
 from irl.pipeline.rundir import TRUE_REWARD_AGENT, RunPaths
-from irl.pipeline.wiring import agent_settings, feature_map_of, goal_filter, rollout_runner
+from irl.pipeline.wiring import agent_settings, feature_map_of, rollout_runner
 
 
 def transfer_weights(history: dict[str, Any], rule: str) -> tuple[list[int], np.ndarray]:
@@ -123,7 +123,7 @@ def _train_and_score(
         seed,
         Stream.TRANSFER_TRAIN,
         reward_fn=reward,
-        goal_ok=goal_filter(config),
+        goal_ok=config.goal_filter(),
     )
     folder.parent.mkdir(parents=True, exist_ok=True)
     staging = make_staging_dir(folder)

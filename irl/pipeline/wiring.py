@@ -17,7 +17,6 @@ from irl.config import AgentConfig, Config
 from irl.pipeline.rundir import RunPaths
 
 if TYPE_CHECKING:
-    from experts.envs import GoalFilter
     from experts.policies import PolicySpec
     from experts.rollouts import RolloutRunner
     from experts.training import AgentSettings
@@ -48,20 +47,14 @@ def feature_map_of(config: Config) -> FeatureMap:
     return get_feature_map(config.features.map, config.style.geometry())
 
 
-def goal_filter(config: Config) -> "GoalFilter | None":
-    """The goals every env of the run may draw: those its style can be kept for (all without one)."""
-    style = config.run_style
-    return style.goal_ok if style.active else None
-
-
 def rollout_runner(config: Config, env_id: str | None = None, demo_goals: bool = False) -> "RolloutRunner":
     """A runner on the run's env (or ``env_id``) and goals (or, with ``demo_goals``, the demonstrations'
     goals: those of [demos] goal_region too); inside :func:`one_rollout_pool`, the run's own runner is
     the one that block keeps open."""
     from experts.rollouts import RolloutRunner
 
-    goal_ok = config.demo_goal_filter() if demo_goals else goal_filter(config)
-    own = (env_id in (None, config.run.env_id)) and goal_ok == goal_filter(config)
+    goal_ok = config.demo_goal_filter() if demo_goals else config.goal_filter()
+    own = env_id in (None, config.run.env_id) and not (demo_goals and config.demo_region is not None)
     if own and _shared.active and _shared.runner is not None:
         return _shared.runner
     runner = RolloutRunner(
