@@ -15,7 +15,6 @@ import numpy as np
 import torch
 
 from common.errors import UserError
-from common.files import write_npz
 from experts.episodes import Episodes
 
 #: What the cloned policy reads, in this order: the robot's own state, then the goal.
@@ -119,10 +118,6 @@ def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray]
         "wall_s": round(time.perf_counter() - start, 3),
     }
     return arrays, record
-
-
-def save_bc(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    write_npz(path, arrays)
 
 
 class ClonedPolicy:

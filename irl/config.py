@@ -149,7 +149,7 @@ class DemosConfig:
     goal_region: str = _spec(
         "none",
         "'none' or like 'y >= 0' (x, y or z, >= or <=, metres)",
-        lambda v: _parses_as_region(v),
+        lambda v: _parses_as_region(v),  # defined below the class
         "the demonstrations' (and the loop's mu estimates') goals: a goal shift; every policy is still "
         "scored on the whole workspace, goals inside (seen) and outside (unseen) the region apart",
     )

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from common.errors import UserError
-from experts.bc import BCSettings, ClonedPolicy, fit_bc, save_bc
+from common.files import write_npz
+from experts.bc import BCSettings, ClonedPolicy, fit_bc
 from experts.policies import Cloned, Scripted
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
@@ -34,7 +35,7 @@ def test_a_clone_of_the_scripted_reacher_reaches_on_goals_it_never_saw(demos, tm
     assert record["train_episodes"] == 30 and record["val_episodes"] == 10  # whole episodes held out
     assert record["train_transitions"] == 30 * 50 and 1 <= record["best_epoch"] <= record["epochs"] <= 150
     assert record["val_loss"] < 0.05  # mean squared action error, actions in [-1, 1]
-    save_bc(tmp_path / "policy.npz", arrays)
+    write_npz(tmp_path / "policy.npz", arrays)
     with RolloutRunner("PandaReach-v3", 50) as runner:
         played = runner.run(Cloned(tmp_path / "policy.npz"), episode_seeds(Stream.EVALUATION, 0, 16))
     assert played.final_success.mean() >= 0.8

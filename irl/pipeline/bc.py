@@ -2,7 +2,7 @@
 
 import dataclasses
 
-from common.files import write_json
+from common.files import write_json, write_npz
 from experts.demos import load_demos
 from irl.config import Config
 from irl.pipeline.freshness import Log, StageStamp
@@ -12,7 +12,7 @@ from irl.pipeline.rundir import RunPaths
 
 def run_bc(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     """Fit the [bc] MLP from (observation, desired goal) to the expert's actions -> ``bc/``."""
-    from experts.bc import BCSettings, fit_bc, save_bc  # torch, only where there is fitting to do
+    from experts.bc import BCSettings, fit_bc  # torch, only where there is fitting to do
 
     require(paths.demos, "demos")
     stamp = StageStamp("bc", config, paths)
@@ -23,7 +23,7 @@ def run_bc(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     settings = BCSettings(**{**dataclasses.asdict(cfg), "net_arch": tuple(cfg.net_arch)})  # [bc] as is
     log(f"bc: fitting an MLP {list(settings.net_arch)} on {len(demos)} demonstrations")
     arrays, record = fit_bc(demos, settings)
-    save_bc(paths.bc_policy, arrays)
+    write_npz(paths.bc_policy, arrays)
     write_json(paths.bc_metrics, {**record, "demo_episodes": len(demos), "seed": cfg.seed})
     stamp.record()
     log(

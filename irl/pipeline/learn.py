@@ -345,7 +345,8 @@ def history_record(
     compare = reward_comparison(config)
     apprentices = [it for it in result.iterations if it.index >= 1]
     candidates = apprentices or list(result.iterations)
-    if method in UNIFORM_MIXTURE:
+    uniform = method in UNIFORM_MIXTURE
+    if uniform:
         lam = np.full(len(candidates), 1.0 / len(candidates))
     else:
         lam = mixture_weights(mu_expert, np.stack([it.mu for it in candidates]))
@@ -372,14 +373,14 @@ def history_record(
         "final_t": result.final_t,
         "final_t_over": (
             "the uniform mixture of the apprentices, in the max norm"
-            if method in UNIFORM_MIXTURE
+            if uniform
             else "pi^(0..n): the random policy and every apprentice"
         ),
         "final_w": result.final_w.tolist(),
         "stop_reason": result.stop_reason,
         "final_t_below_noise_floor": bool(result.final_t <= noise_floor),
         "mixture": {
-            "over": "pi^(1..n): the apprentices only" + (", uniform" if method in UNIFORM_MIXTURE else ""),
+            "over": "pi^(1..n): the apprentices only" + (", uniform" if uniform else ""),
             "indices": [it.index for it in candidates],
             "lambda": lam.tolist(),
             "mu": mu_mix.tolist(),
