@@ -93,9 +93,47 @@ def read_json(path: Path, what: str, stage: str) -> Any:
 
 def make_staging_dir(final: Path) -> Path:
     """A fresh temporary folder beside ``final``, to be renamed onto it when complete."""
+    _ensure_dir(final.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
     os.chmod(tmp, 0o777 & ~_UMASK)
     return tmp
+
+
+def publish_folder(staging: Path, final: Path, keep_existing: bool = False) -> None:
+    """Rename a complete staging folder onto ``final`` in one step, so a folder that exists is whole.
+
+    An existing ``final`` is replaced, or with ``keep_existing`` kept (content-keyed work that another
+    writer finished first: the same bytes) and the staging folder dropped.
+    """
+    if keep_existing:
+        try:
+            os.replace(staging, final)
+        except OSError:  # a non-empty ``final``: published by a writer that finished first
+            if not final.is_dir():
+                raise
+            shutil.rmtree(staging, ignore_errors=True)
+        return
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(staging, final)
+
+
+@contextmanager
+def staged_folder(final: Path, keep_existing: bool = False) -> Iterator[Path]:
+    """Yield a fresh staging folder beside ``final``; when the block succeeds it is published onto
+    ``final`` (see :func:`publish_folder`), when it fails it is removed."""
+    staging = make_staging_dir(final)
+    try:
+        yield staging
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    publish_folder(staging, final, keep_existing)
+
+
+def content_key(record: Any) -> str:
+    """SHA-256 of a JSON-able record (keys sorted): the name of work that depends on exactly it."""
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
 
 
 def remove_leftovers(directory: Path) -> None:

@@ -38,3 +38,22 @@ def episode_seeds(stream: Stream, root_seed: int, count: int, salt: int = 0) -> 
 def stream_of(seed: int) -> Stream:
     """The stream a reset seed was drawn from."""
     return Stream(int(seed) // _STREAM_WIDTH)
+
+
+def derived_seed(root_seed: int, *key: int | str) -> int:
+    """A training seed derived from the run's seed and a key (an iteration index, a name): the same key
+    gives the same seed, different keys independent ones. Strings enter by their bytes."""
+    entropy = [root_seed]
+    for part in key:
+        entropy += list(part.encode()) if isinstance(part, str) else [part]
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
+
+
+def apprentice_seed(root_seed: int, index: int) -> int:
+    """The training seed of apprentice ``index``: one per iteration, reproducible from the run's seed."""
+    return derived_seed(root_seed, index)
+
+
+def transfer_seed(root_seed: int, method: str, env_id: str) -> int:
+    """A transferred agent's training seed: its own, distinct from every apprentice's."""
+    return derived_seed(root_seed, f"transfer/{method}/{env_id}")

@@ -30,17 +30,14 @@ from experts.seeding import Stream, episode_seeds
 from experts.training import build_model, save_model, training_env
 from irl.config import Config
 from irl.maths.mixture import mixture_weights
-from irl.pipeline.demos import run_demos
 from irl.pipeline.evaluate import mixture_episodes
-from irl.pipeline.expert import run_expert
-from irl.pipeline.features import run_features
-from irl.pipeline.freshness import Log, stage_files
+from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history
-from irl.pipeline.learn import run_learn
 from irl.pipeline.records import require
-from irl.pipeline.run import EXTRA_STAGES, run_pipeline
-from irl.pipeline.rundir import RunPaths, prepare_run
+from irl.pipeline.rundir import RunPaths
 from irl.pipeline.wiring import agent_settings
+from irl.runner import load_run, needed, prepare_run, run_pipeline, run_stage, stage_status
+from irl.stages import BY_NAME
 
 QUALITY_SUCCESS, QUALITY_DISTANCE = (
     0.9,
@@ -206,9 +203,13 @@ def strategy_label(config: Config) -> str:
 
 
 def _strategy_run(source: RunPaths, target: Path, overrides: list[str]) -> tuple[Config, RunPaths]:
-    """A copy of ``source`` up to its expert features, under its config with ``overrides``."""
-    target.mkdir(parents=True)
-    shutil.copy2(source.expert_features, target / "expert_features.json")
+    """A copy of ``source`` up to what the learn stage needs, under its config with ``overrides``."""
+    config, _ = load_run(source.root, None, [])
+    for stage in needed(BY_NAME["learn"]):
+        for path in stage.outputs(config, source):
+            copy = target / path.relative_to(source.root)
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, copy)
     return prepare_run(target, source.config, overrides)
 
 
@@ -251,7 +252,7 @@ def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, l
         for name, overrides in STRATEGIES.items():
             cfg, run_paths = _strategy_run(paths, Path(tmp) / name, overrides)
             start = time.perf_counter()
-            run_learn(cfg, run_paths, method, force=True, log=lambda m: None)
+            run_stage("learn", cfg, run_paths, True, lambda m: None, [method])
             loop_s = time.perf_counter() - start
             history = load_history(run_paths.history(method), method)
             met = _first_mixture_meeting_bar(cfg, run_paths, method, history, sizes)
@@ -289,9 +290,8 @@ def bench_pipeline(config_file: Path, log: Log) -> dict[str, Any]:
         run_pipeline(config, paths, False, lambda message: None)
         total_s = time.perf_counter() - start
         stages = {
-            stage: read_json(paths.stamp(stage), "stage stamp", stage)["cost"]
-            for stage in stage_files(config, paths)
-            if stage not in EXTRA_STAGES
+            stamp: read_json(paths.stamp(stamp), "stage stamp", stamp)["cost"]
+            for stamp in stage_status(config, paths, pipeline_only=True)
         }
     parts = [f"{name} {cost['wall_s']:.1f} s / {cost['env_steps']} steps" for name, cost in stages.items()]
     log(f"bench pipeline: {total_s:.1f} s; " + ", ".join(parts))
@@ -310,8 +310,8 @@ def run_bench(run_dir: Path, quick: bool, out: Path, log: Log) -> dict[str, Any]
             run_dir = Path(tmp) / "smoke"
             smoke = Path(__file__).resolve().parents[1] / "configs" / "smoke.toml"
             config, paths = prepare_run(run_dir, smoke, ["compute.workers=2"])
-            for stage in (run_expert, run_demos, run_features):
-                stage(config, paths, False, log)
+            for stage in ("expert", "demos", "features"):
+                run_stage(stage, config, paths, False, log)
         else:
             config, paths = prepare_run(run_dir, None, [])
         require(paths.expert_features, "features")

@@ -13,10 +13,21 @@ from types import FrameType
 from typing import Any
 
 from common.errors import UserError
+from common.lock import folder_lock
 from irl.maths.methods import METHODS
+from irl.stages import STAGES
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USER = 0, 1, 2
 EXIT_SIGNAL = 128  # plus the signal number, as shells report a process killed by a signal
+
+#: The subcommands that are not stages (the stages' come from :data:`irl.stages.STAGES`).
+COMMANDS = {
+    "pipeline": "run every stage in order, skipping those up to date",
+    "configure": "only resolve the config and record it in the run folder",
+    "bench": "benchmark rollouts, expert training and the IRL loop; print a table, write JSON",
+    "status": "say which stages are up to date, stale or missing",
+    "sweep": "run the pipeline once per seed as Ray tasks; statistics over seeds",
+}
 
 
 def _log(message: str) -> None:
@@ -46,28 +57,17 @@ def _parser() -> argparse.ArgumentParser:
     )
     common.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
-    helps = {
-        "expert": "train (or script) the expert and score it",
-        "task-only": "style runs: train the task-only reference agent on the true task reward",
-        "demos": "roll the expert out into demos.npz",
-        "features": "compute mu_E into expert_features.json",
-        "bc": "fit the behaviour-cloning baseline on the demonstrations",
-        "learn": "run the IRL loop of one method",
-        "evaluate": "score every policy on the true task",
-        "transfer": "train fresh agents on each method's reward, in [transfer] envs (not in pipeline)",
-        "report": "write report/index.html, report.md and figures",
-        "pipeline": "run every stage in order, skipping those up to date",
-        "configure": "only resolve the config and record it in the run folder",
-        "bench": "benchmark rollouts, expert training and the IRL loop; print a table, write JSON",
-        "status": "say which stages are up to date, stale or missing",
-        "sweep": "run the pipeline once per seed as Ray tasks; statistics over seeds",
-    }
+    helps = {stage.name: stage.help for stage in STAGES} | COMMANDS
     commands = {name: sub.add_parser(name, parents=[common], help=text) for name, text in helps.items()}
     commands["expert"].add_argument(
         "--algo", choices=("td3", "ddpg", "scripted"), help="= --set expert.algo="
     )
     commands["demos"].add_argument("--episodes", type=int, help="= --set demos.episodes=")
-    commands["learn"].add_argument("--method", choices=METHODS, help="default: every method in [irl].methods")
+    for stage in STAGES:
+        if stage.per_method:
+            commands[stage.name].add_argument(
+                "--method", choices=METHODS, help="default: every method in [irl].methods"
+            )
     commands["bench"].add_argument(
         "--quick", action="store_true", help="tiny budgets on a throw-away smoke run"
     )
@@ -99,42 +99,46 @@ def _run_dir(args: argparse.Namespace) -> Path:
 
 
 def run(args: argparse.Namespace) -> None:
-    from irl.pipeline.rundir import prepare_run
+    from irl.runner import load_run, prepare_run, run_pipeline, run_stage, stage_status
 
     if args.stage == "bench":
         from irl.bench import run_bench
 
-        run_bench(args.run_dir or Path("runs/reach"), args.quick, args.out, _log)
+        run_dir = args.run_dir or Path("runs/reach")
+        if args.quick:  # a throw-away run folder of its own
+            run_bench(run_dir, True, args.out, _log)
+            return None
+        load_run(run_dir, None, [])
+        with folder_lock(run_dir, args.command_line):
+            run_bench(run_dir, False, args.out, _log)
         return None
-
     if args.stage == "sweep":
         from irl.sweep import parse_seeds, run_sweep
 
         if args.config is None:
             raise UserError("irl sweep needs --config CONFIG, the experiment every seed runs")
-        seeds = parse_seeds(args.seeds)
-        run_sweep(
-            args.config, _run_dir(args), seeds, address=args.address, overrides=args.overrides, log=_log
-        )
+        seeds, run_dir = parse_seeds(args.seeds), _run_dir(args)
+        with folder_lock(run_dir, args.command_line):
+            run_sweep(args.config, run_dir, seeds, address=args.address, overrides=args.overrides, log=_log)
         return None
-
-    config, paths = prepare_run(_run_dir(args), args.config, args.overrides + _shortcut_overrides(args))
-    if args.stage == "configure":
-        _log(f"configure: {paths.config} and {paths.params('expert').parent}/ record the config")
+    overrides = args.overrides + _shortcut_overrides(args)
+    if args.stage == "status":  # read-only: no lock, nothing recorded
+        config, paths = load_run(_run_dir(args), args.config, overrides)
+        for stamp, state in stage_status(config, paths).items():
+            _log(f"{stamp}: {state}")
         return None
-    if args.stage == "status":
-        from irl.pipeline.freshness import stage_status
-
-        for stage, state in stage_status(config, paths).items():
-            _log(f"{stage}: {state}")
-        return None
-    from irl.pipeline.run import run_pipeline, run_stage
-
-    if args.stage == "pipeline":
-        run_pipeline(config, paths, args.force, _log)
-        return None
-    options = {"methods": [args.method]} if getattr(args, "method", None) else {}
-    run_stage(args.stage, config, paths, args.force, _log, **options)  # only `learn` has --method
+    run_dir = _run_dir(args)
+    load_run(run_dir, args.config, overrides)  # a config mistake answers before the folder is made
+    with folder_lock(run_dir, args.command_line):
+        config, paths = prepare_run(run_dir, args.config, overrides)
+        if args.stage == "configure":
+            _log(f"configure: {paths.config} and {paths.params('expert').parent}/ record the config")
+        elif args.stage == "pipeline":
+            run_pipeline(config, paths, args.force, _log)
+        else:
+            methods = [args.method] if getattr(args, "method", None) else None
+            run_stage(args.stage, config, paths, args.force, _log, methods)
+    return None
 
 
 class _Terminated(KeyboardInterrupt):
@@ -154,6 +158,7 @@ def _handle_interruptions() -> dict[int, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    args.command_line = " ".join(["irl", *(sys.argv[1:] if argv is None else argv)])  # names a lock's holder
     previous = _handle_interruptions()
     try:
         run(args)

@@ -2,7 +2,7 @@
 
 Each seed is an ordinary run folder, ``runs/<name>/seeds/<seed>/``, made by the same stage functions as
 ``irl pipeline`` with ``run.seed`` set, so its numbers equal a single run with that seed. A seed runs as
-a few dependent Ray tasks (see :func:`seed_parts`), each on one CPU. A seed whose
+a few dependent Ray tasks (see :func:`irl.stages.sweep_parts`), each on one CPU. A seed whose
 stages are all up to date is not submitted again; a seed that fails is reported with its one-line error
 and does not stop the others. Ray is imported here and nowhere else in the product.
 """
@@ -20,12 +20,14 @@ import numpy as np
 
 from common.errors import UserError
 from common.files import read_json, write_json
+from common.lock import folder_lock
 from irl.config import load_config
 from irl.maths.stats import describe_over_seeds
-from irl.pipeline.freshness import Log, stage_status
+from irl.pipeline.freshness import Log
 from irl.pipeline.records import load_evaluation
-from irl.pipeline.run import EXTRA_STAGES, run_stage
-from irl.pipeline.rundir import RunPaths, prepare_run
+from irl.pipeline.rundir import RunPaths
+from irl.runner import load_run, prepare_run, run_stage, stage_status
+from irl.stages import sweep_parts
 
 #: What the task of one seed records in its run folder when it ends.
 SEED_RESULT = "sweep_seed.json"
@@ -60,9 +62,11 @@ def run_seed_part(
 ) -> dict[str, Any]:
     """Some stages of one seed's pipeline (a Ray task), once the parts it depends on (``before``) are done.
 
-    ``stages`` are names of :data:`irl.pipeline.run.STAGES`, or ``learn:<method>`` for one method's loop.
-    A failed part passes its error on, so the seed reports the first problem it met, on one line.
-    Progress goes to ``pipeline.log`` in the seed's folder, not to the sweep's terminal.
+    ``stages`` are names of :data:`irl.stages.STAGES`, or ``learn:<method>`` for one method's loop. The
+    task holds the seed folder's lock while it works: exclusively, or shared for a per-method part, so
+    the methods of one seed run side by side and nothing else writes there meanwhile. A failed part
+    passes its error on, so the seed reports the first problem it met, on one line. Progress goes to
+    ``pipeline.log`` in the seed's folder, not to the sweep's terminal.
     """
     failed = next((b for b in before if b["status"] != "done"), None)
     if failed is not None:
@@ -72,13 +76,15 @@ def run_seed_part(
     torch.set_num_threads(1)
     folder, start = Path(run_dir), time.perf_counter()
     result: dict[str, Any] = {"status": "done", "error": None}
+    per_method = all(":" in stage for stage in stages)
     try:
-        config, paths = prepare_run(folder, Path(config_path), overrides)
-        with open(folder / "pipeline.log", "a", encoding="utf-8") as handle:
-            log = lambda line: print(line, file=handle, flush=True)  # noqa: E731
-            for stage in stages:
-                name, _, method = stage.partition(":")
-                run_stage(name, config, paths, False, log, **({"methods": [method]} if method else {}))
+        with folder_lock(folder, f"irl sweep task {' '.join(stages)}", shared=per_method):
+            config, paths = (load_run if per_method else prepare_run)(folder, Path(config_path), overrides)
+            with open(folder / "pipeline.log", "a", encoding="utf-8") as handle:
+                log = lambda line: print(line, file=handle, flush=True)  # noqa: E731
+                for stage in stages:
+                    name, _, method = stage.partition(":")
+                    run_stage(name, config, paths, False, log, [method] if method else None)
     except UserError as exc:
         result = {"status": "failed", "error": str(exc)}
     except Exception as exc:  # noqa: BLE001  (one seed's crash is reported, the others go on)
@@ -87,29 +93,18 @@ def run_seed_part(
     return result
 
 
-def seed_parts(methods: Sequence[str]) -> tuple[list[str], list[list[str]], list[str]]:
-    """A seed's pipeline as Ray tasks: the stages before learning; one task per IRL method, which run in
-    parallel; then the IRL summary, evaluation and report. Finer tasks than a whole pipeline let the
-    cluster's cores stay busy when the seeds do not divide evenly among them."""
-    return (
-        ["expert", "task-only", "demos", "features", "bc"],
-        [[f"learn:{m}"] for m in methods],
-        ["learn", "evaluate", "report"],
-    )
-
-
 def _is_finished(config_path: Path, run_dir: Path, overrides: list[str]) -> bool:
-    """Every stage of the seed is up to date and its last task succeeded."""
+    """Every pipeline stage of the seed is up to date and its last task succeeded (read, not written)."""
     record = run_dir / SEED_RESULT
     if not record.is_file():
         return False
     try:
-        config, paths = prepare_run(run_dir, config_path, overrides)
+        config, paths = load_run(run_dir, config_path, overrides)
         done = read_json(record, "seed result", "sweep").get("status") == "done"
     except UserError:
         return False  # the task will meet the same problem and report it
-    states = stage_status(config, paths)
-    return done and all(states[stage] == "up to date" for stage in states if stage not in EXTRA_STAGES)
+    states = stage_status(config, paths, pipeline_only=True)
+    return done and all(state == "up to date" for state in states.values())
 
 
 def _check_reachable(address: str) -> None:
@@ -181,12 +176,12 @@ def run_sweep(
             part = ray.remote(num_cpus=1, max_retries=0)(task)
             # Absolute paths: a worker's working directory need not be the driver's.
             config_file, root = str(config_path.resolve()), run_dir.resolve()
-            first, learns, last = seed_parts(methods)
+            first, learns, last = sweep_parts(list(methods))
             waiting = {}
             for s in pending:
                 args = (config_file, str(seed_dir(root, s)), per_seed[s])
                 prep = part.remote(*args, first)
-                learned = [part.remote(*args, stages, prep) for stages in learns]
+                learned = [part.remote(*args, [stage], prep) for stage in learns]
                 waiting[part.remote(*args, last, prep, *learned)] = (s, [prep, *learned])
             log(f"sweep: {len(pending)} seed(s) submitted to Ray ({ray.cluster_resources().get('CPU')} CPUs)")
             while waiting:
@@ -205,7 +200,7 @@ def run_sweep(
         log(f"sweep: {len(pending)} seed(s) ran in {time.perf_counter() - start:.0f} s")
     summary = summarise_seeds({s: seed_dir(run_dir, s) for s in seeds}, results)
     write_json(run_dir / "sweep" / "summary.json", summary)
-    from irl.report.sweep import write_sweep_report
+    from irl.report.sweep_report import write_sweep_report
 
     write_sweep_report(summary, run_dir / "sweep" / "report")
     log(f"sweep: {summary['finished']} of {len(seeds)} seed(s) finished -> {run_dir / 'sweep'}")

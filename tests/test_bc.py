@@ -65,7 +65,9 @@ def test_a_damaged_policy_file_is_a_user_error(tmp_path):
 
 
 def test_bc_without_demonstrations_is_one_line_and_exit_2(smoke_config, tmp_path, capsys):
-    assert main(["bc", "--config", str(smoke_config), "--run-dir", str(tmp_path / "run")]) == 2
+    assert main(["expert", "--config", str(smoke_config), "--run-dir", str(tmp_path / "run")]) == 0
+    capsys.readouterr()
+    assert main(["bc", "--run-dir", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "demos" in err and "irl demos" in err
     assert not (tmp_path / "run" / "bc").exists()

@@ -58,8 +58,9 @@ def test_run_dir_that_is_a_file(capsys, tmp_path, smoke_config):
 
 
 def test_missing_earlier_stage(capsys, tmp_path, smoke_config):
+    """The error names the first stage, in pipeline order, whose output is missing."""
     code, err = _irl(capsys, "features", "--config", smoke_config, "--run-dir", tmp_path / "run")
-    assert code == 2 and "run `irl demos` first" in _one_line_error(err)
+    assert code == 2 and "run `irl expert` first" in _one_line_error(err)
     code, err = _irl(capsys, "report", "--run-dir", tmp_path / "run")
     assert code == 2 and "run `irl expert` first" in _one_line_error(err)
 

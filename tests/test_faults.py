@@ -69,7 +69,7 @@ CHILD = """
 import sys, time
 from pathlib import Path
 
-import irl.pipeline.learn as learn
+import irl.pipeline.apprentice_steps as learn
 from irl.cli import main
 
 marker, real_train, calls = Path(sys.argv[1]), learn.train, []

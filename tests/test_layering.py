@@ -105,5 +105,5 @@ def test_a_config_error_answers_before_torch_sb3_or_matplotlib_load(tmp_path):
 
 def test_stages_that_only_read_files_load_no_simulator_and_no_solver():
     """features, task-only without a style and report start in a fraction of a second (issue 13)."""
-    loaded = _loaded_after("import irl.pipeline.features, irl.pipeline.task_only, irl.report.stage")
+    loaded = _loaded_after("import irl.pipeline.expert_features, irl.pipeline.task_only, irl.report.stage")
     assert {"torch", "stable_baselines3", "pybullet", "cvxpy"} & loaded == set()

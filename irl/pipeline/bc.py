@@ -4,20 +4,14 @@ import dataclasses
 
 from common.files import write_json, write_npz
 from experts.demos import load_demos
-from irl.config import Config
-from irl.pipeline.freshness import Log, StageStamp
-from irl.pipeline.records import require
-from irl.pipeline.rundir import RunPaths
+from irl.pipeline.job import StageJob
 
 
-def run_bc(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+def run_bc(job: StageJob) -> None:
     """Fit the [bc] MLP from (observation, desired goal) to the expert's actions -> ``bc/``."""
+    config, paths, log = job.config, job.paths, job.log
     from experts.bc import BCSettings, fit_bc  # torch, only where there is fitting to do
 
-    require(paths.demos, "demos")
-    stamp = StageStamp("bc", config, paths)
-    if stamp.skip(force, log):
-        return
     cfg = config.bc
     demos = load_demos(paths.demos, env_id=config.run.env_id, horizon=config.run.horizon)
     settings = BCSettings(**{**dataclasses.asdict(cfg), "net_arch": tuple(cfg.net_arch)})  # [bc] as is
@@ -25,7 +19,6 @@ def run_bc(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
     arrays, record = fit_bc(demos, settings)
     write_npz(paths.bc_policy, arrays)
     write_json(paths.bc_metrics, {**record, "demo_episodes": len(demos), "seed": cfg.seed})
-    stamp.record()
     log(
         f"bc: {record['epochs']} epochs (best {record['best_epoch']}), validation loss "
         f"{record['val_loss']:.4f}, {record['wall_s']:.1f} s -> {paths.bc_policy}"

@@ -16,9 +16,10 @@ from features import estimate_feature_expectations
 from irl.config import Config
 from irl.maths.stats import normalised, summarise_true_task
 from irl.maths.style import summarise_style
-from irl.pipeline.freshness import Log, StageStamp
+from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history
-from irl.pipeline.records import load_expert_features, require
+from irl.pipeline.job import StageJob
+from irl.pipeline.records import load_expert_features
 from irl.pipeline.rundir import RunPaths
 from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, rollout_runner
 
@@ -182,17 +183,10 @@ def _stored_expert_episodes(paths: RunPaths, seeds: np.ndarray) -> Episodes | No
     return stored.take(slice(0, len(seeds)))
 
 
-def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+def run_evaluate(job: StageJob) -> None:
     """Score expert, random, every apprentice and each mixture into ``evaluation.json``."""
+    config, paths, log = job.config, job.paths, job.log
     methods = list(config.irl.methods)
-    for method in methods:
-        require(paths.history(method), f"learn --method {method}")
-    if config.run_style.active:
-        require(paths.task_only_model, "task-only")
-    require(paths.bc_policy, "bc")
-    stamp = StageStamp("evaluate", config, paths)
-    if stamp.skip(force, log):
-        return
     start = time.perf_counter()
     run = config.run
     mu_expert = np.asarray(load_expert_features(config, paths)["mu"])
@@ -229,5 +223,4 @@ def run_evaluate(config: Config, paths: RunPaths, force: bool, log: Log) -> None
             "wall_s": round(time.perf_counter() - start, 3),
         },
     )
-    stamp.record()
     log(f"evaluate: {len(board.scores)} policies -> {paths.evaluation}")

@@ -15,8 +15,7 @@ from features import LinearReward
 from irl.config import Config
 from irl.maths.stats import summarise_true_task
 from irl.maths.style import summarise_style
-from irl.pipeline.freshness import Log, StageStamp
-from irl.pipeline.rundir import RunPaths
+from irl.pipeline.job import StageJob
 from irl.pipeline.wiring import agent_settings, feature_map_of, rollout_runner
 
 
@@ -46,15 +45,13 @@ def periodic_check(config: Config, runner: RolloutRunner, scratch: Path) -> Peri
     return PeriodicCheck(cfg.check_every, success, cfg.check_success)
 
 
-def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+def run_expert(job: StageJob) -> None:
     """Train (or script) the expert and score it on [expert].eval_episodes deterministic episodes.
 
     With a style, a trained expert learns r* (HER relabels with r* too), and w* is stored with it.
     """
+    config, paths, log = job.config, job.paths, job.log
     cfg, run, style = config.expert, config.run, config.run_style
-    stamp = StageStamp("expert", config, paths)
-    if stamp.skip(force, log):
-        return
     start = time.perf_counter()
     policy: PolicySpec
     train_metrics: dict[str, Any]
@@ -100,7 +97,6 @@ def run_expert(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
         "horizon": run.horizon,
     }
     write_json(paths.expert_metrics, metrics)
-    stamp.record()
     kept = (
         "" if not style_entry else f", {style.name} violated in {style_entry['style']['violation_rate']:.1%}"
     )

@@ -1,6 +1,7 @@
 """When a finished stage may be skipped: by the content of what it was computed from, never by mtimes.
 
-After a stage succeeds it writes a stamp, ``stamps/<stage>.json``: the SHA-256 of every input it read
+The stage registry (:mod:`irl.stages`) says what each stage reads and writes; after a stage succeeds, the
+runner writes its stamp, ``stamps/<stage>.json``: the SHA-256 of every input it read
 (its parameter file and the upstream artifacts) and of every output it wrote. It is up to date while
 its outputs exist and both sets of digests still match. A timestamp can lie (a copied run folder, a
 file restored from a backup, a stage rerun that wrote the same bytes); a digest cannot.
@@ -15,7 +16,6 @@ from typing import Any
 from common.errors import UserError
 from common.files import file_digest, read_json, write_json
 from experts.envs import env_steps
-from irl.config import Config
 from irl.pipeline.rundir import RunPaths
 
 Log = Callable[[str], None]
@@ -28,51 +28,6 @@ class StageFiles:
 
     inputs: tuple[Path, ...]
     outputs: tuple[Path, ...]
-
-
-def stage_files(config: Config, paths: RunPaths) -> dict[str, StageFiles]:
-    """The inputs and outputs of every stage of ``config``, in pipeline order."""
-    histories = tuple(paths.history(m) for m in config.irl.methods)
-    expert = (paths.expert_metrics, paths.expert_episodes) + (
-        () if config.expert.algo == "scripted" else (paths.expert_model,)
-    )
-    task_only = (paths.task_only_metrics,) + ((paths.task_only_model,) if config.run_style.active else ())
-    return {
-        "expert": StageFiles((paths.params("expert"),), expert),
-        "task-only": StageFiles((paths.params("task-only"),), task_only),
-        "demos": StageFiles((paths.params("demos"), *expert), (paths.demos,)),
-        "features": StageFiles((paths.params("features"), paths.demos), (paths.expert_features,)),
-        "bc": StageFiles((paths.params("bc"), paths.demos), (paths.bc_policy, paths.bc_metrics)),
-        **{
-            f"learn {m}": StageFiles((paths.params("learn"), paths.expert_features), (paths.history(m),))
-            for m in config.irl.methods
-        },
-        "evaluate": StageFiles(
-            (
-                paths.params("evaluate"),
-                *expert,
-                *task_only,
-                paths.bc_policy,
-                paths.bc_metrics,
-                paths.expert_features,
-                *histories,
-            ),
-            (paths.evaluation, paths.evaluation_paths),
-        ),
-        # Outside the pipeline (`irl transfer`, `make transfer`); the report shows it once it exists.
-        "transfer": StageFiles((paths.params("transfer"), *histories), (paths.transfer_results,)),
-        "report": StageFiles(
-            (
-                paths.params("report"),
-                paths.config,
-                paths.evaluation,
-                paths.evaluation_paths,
-                *histories,
-                paths.transfer_results,
-            ),
-            (paths.report_dir / "index.html", paths.report_dir / "report.md"),
-        ),
-    }
 
 
 def digests(files: tuple[Path, ...], root: Path) -> Digests:
@@ -97,9 +52,8 @@ class StageStamp:
     changes while the stage runs leaves the stage stale rather than wrongly fresh.
     """
 
-    def __init__(self, stage: str, config: Config, paths: RunPaths) -> None:
-        self.stage, self.paths = stage, paths
-        self.files = stage_files(config, paths)[stage]
+    def __init__(self, stage: str, files: StageFiles, paths: RunPaths) -> None:
+        self.stage, self.paths, self.files = stage, paths, files
         self.inputs = digests(self.files.inputs, paths.root)
         self._started, self._steps_before = time.perf_counter(), env_steps()
 
@@ -111,13 +65,6 @@ class StageStamp:
         recorded = read_record(self.paths.stamp(self.stage)) or {}
         fresh = all(recorded.get(key) == value for key, value in current.items())
         return "up to date" if fresh else "stale (inputs or outputs changed)"
-
-    def skip(self, force: bool, log: Log) -> bool:
-        """True (after saying so) when the stage need not run."""
-        if force or self.state() != "up to date":
-            return False
-        self.say_up_to_date(log)
-        return True
 
     def say_up_to_date(self, log: Log) -> None:
         log(f"{self.stage}: up to date ({self.files.outputs[0]}); use --force to rerun")
@@ -131,8 +78,3 @@ class StageStamp:
             "env_steps": env_steps() - self._steps_before,
         }
         write_json(self.paths.stamp(self.stage), {"inputs": self.inputs, "outputs": outputs, "cost": cost})
-
-
-def stage_status(config: Config, paths: RunPaths) -> dict[str, str]:
-    """Each stage's state under the same rule the stages use to skip."""
-    return {stage: StageStamp(stage, config, paths).state() for stage in stage_files(config, paths)}

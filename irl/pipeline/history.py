@@ -1,6 +1,5 @@
 """Iteration folders and ``history.json`` of an IRL run: writing them and reading them back checked."""
 
-import os
 import re
 import shutil
 from pathlib import Path
@@ -9,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from common.errors import UserError
-from common.files import read_json, write_json
+from common.files import publish_folder, read_json, write_json
 from irl.maths.iteration import Iteration
 
 ITERATION_DIR = re.compile(r"iter_(\d{3})")
@@ -32,7 +31,7 @@ def commit_iteration(staging: Path, final: Path, iteration: Iteration) -> None:
     write_json(staging / "w.json", {"w": record["w"], "t": record["t"]})
     write_json(staging / "mu.json", {"mu": record["mu"], "mu_stderr": record["mu_stderr"]})
     write_json(staging / "metrics.json", record["metrics"])
-    os.replace(staging, final)
+    publish_folder(staging, final)
 
 
 def load_iterations(method_dir: Path, k: int) -> list[Iteration]:

@@ -1,333 +1,74 @@
 """The learn stage: one method's IRL loop on the Panda arm, resumable iteration by iteration.
 
-:func:`irl.maths.loop.run_irl` owns the loop; :class:`MethodRun` gives it the two steps it calls (train an
-apprentice on w, estimate a policy's mu) and persists each finished iteration. Iteration ``i`` is built
-in a private staging folder (its apprentice model, then its JSON files) and renamed onto ``iter_NNN``
-in one step, so a folder that exists is complete.
+:func:`irl.maths.loop.run_irl` owns the loop; :class:`~irl.pipeline.apprentice_steps.ApprenticeSteps`
+gives it its two steps, :class:`~irl.pipeline.iteration_store.IterationStore` keeps the finished
+iterations, and :class:`~irl.pipeline.shared_work.SharedWork` the work methods share. This module wires
+them together and writes ``history.json`` and ``irl/summary.json``.
 """
 
-import dataclasses
-import hashlib
-import json
-import os
-import shutil
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import Callable
 from typing import Any, cast
 
 import numpy as np
 
-from common.errors import UserError
-from common.files import (
-    make_staging_dir,
-    read_json,
-    remove_leftovers,
-    to_json,
-    write_if_changed,
-    write_json,
-    write_npz,
-)
-from experts.episodes import Episodes, load_episodes
-from experts.policies import PolicySpec, Random, Saved, behaviour_digest
-from experts.seeding import Stream, episode_seeds
-from experts.training import EarlyStop, save_model, train
-from features import LinearReward, estimate_feature_expectations
+from common.files import to_json, write_if_changed, write_json
 from irl.config import Config
-from irl.maths.iteration import Iteration
 from irl.maths.loop import LoopResult, run_irl
 from irl.maths.methods import UNIFORM_MIXTURE, Method
 from irl.maths.mixture import mixture_weights
 from irl.maths.style import cosine_similarity, epic_distance, reference_states
-from irl.pipeline.freshness import Digests, Log, StageStamp, read_record
-from irl.pipeline.history import commit_iteration, iteration_to_json, load_history, load_iterations
-from irl.pipeline.records import load_expert_features, require
-from irl.pipeline.rundir import APPRENTICE_MODEL, RunPaths
-from irl.pipeline.wiring import (
-    agent_settings,
-    apprentice_seed,
-    feature_map_of,
-    features_of,
-    rollout_runner,
-)
-
-#: The first iteration-0 random rollouts, kept to seed the replay buffer of apprentices trained from scratch.
-RANDOM_EPISODES = "random_episodes.npz"
+from irl.pipeline.apprentice_steps import ApprenticeSteps
+from irl.pipeline.history import iteration_to_json, load_history
+from irl.pipeline.iteration_store import IterationStore
+from irl.pipeline.job import StageJob
+from irl.pipeline.records import load_expert_features
+from irl.pipeline.rundir import RunPaths
+from irl.pipeline.shared_work import SharedWork
+from irl.pipeline.wiring import feature_map_of
 
 
-@dataclass
-class _Pending:
-    """An iteration in progress: its staging folder and what the steps produced for :meth:`commit`."""
+def run_learn(job: StageJob) -> None:
+    """The IRL loop of ``job.method``, resumed where its inputs allow; then the summary, once every
+    method of [irl] methods has a history."""
+    config, paths, log = job.config, job.paths, job.log
+    method = cast(Method, job.method)  # a name [irl] methods was checked against
+    expert = load_expert_features(config, paths)
+    mu_expert = np.asarray(expert["mu"], dtype=np.float64)
+    store = IterationStore(paths, method)
+    steps = ApprenticeSteps(config, method, mu_expert, store, log)
+    done = store.resume(job.inputs, job.force, steps.feature_map.dim)
+    steps.shared = SharedWork(paths.root / "irl", job.inputs, job.force)
+    steps.apprentice_mus = {it.index: it.mu for it in done if it.index >= 1}
+    if done:
+        log(f"learn {method}: resuming after {len(done)} finished iteration(s)")
 
-    folder: Path  # renamed onto iter_NNN when the iteration is committed
-    mu_wall_s: float | None = None
-    random_episodes: Episodes | None = None
-
-
-class MethodRun:
-    """One method's loop: resume what is still valid, train, estimate, commit, and write the history."""
-
-    def __init__(self, config: Config, paths: RunPaths, method: str, log: Log) -> None:
-        self.config, self.paths, self.log = config, paths, log
-        self.method = cast(Method, method)  # a name [irl] methods was checked against
-        self.expert = load_expert_features(config, paths)
-        self.mu_expert = np.asarray(self.expert["mu"], dtype=np.float64)
-        self.feature_map = feature_map_of(config)
-        self.reuse = min(config.apprentice.reuse_episodes, config.irl.mu_episodes)
-        if self.reuse * config.run.horizon > config.apprentice.buffer_size:
-            raise UserError(
-                f"apprentice.reuse_episodes = {self.reuse} episodes of {config.run.horizon} steps do not "
-                f"fit apprentice.buffer_size = {config.apprentice.buffer_size}; lower one or raise the other"
-            )
-        self.scratch = agent_settings(config.apprentice, config.features.gamma)
-        self.warm = dataclasses.replace(self.scratch, timesteps=config.apprentice.warm_start_timesteps)
-        self.runner = rollout_runner(config, demo_goals=True)  # mu on the goals mu_E was measured on
-        self.pending: dict[int, _Pending] = {}
-        self.apprentice_mus: dict[int, np.ndarray] = {}
-        self.shared = paths.root / "irl" / "shared"  # narrowed to the inputs' own folder by resume()
-
-    # -- resuming --------------------------------------------------------------------------------
-
-    def resume(self, inputs: Digests, force: bool) -> list[Iteration]:
-        """The finished iterations that may be reused: only those computed from identical inputs.
-
-        An iteration depends on the learn parameters and on mu_E as much as on its predecessors, so the
-        method folder records the digests of the stage's inputs (``params/learn.toml`` and
-        ``expert_features.json``); any difference (or ``--force``) starts the method afresh.
-        """
-        method_dir, record = self.paths.method_dir(self.method), self.paths.method_inputs(self.method)
-        if method_dir.exists() and (force or read_record(record) != inputs):
-            shutil.rmtree(method_dir)
-        self.shared = self.shared_root(inputs, force)
-        method_dir.mkdir(parents=True, exist_ok=True)
-        write_json(record, inputs)
-        self.paths.history(self.method).unlink(missing_ok=True)  # stale until this run finishes
-        remove_leftovers(method_dir)
-        done = load_iterations(method_dir, self.feature_map.dim)
-        self.apprentice_mus = {it.index: it.mu for it in done if it.index >= 1}
-        if done:
-            self.log(f"learn {self.method}: resuming after {len(done)} finished iteration(s)")
-        return done
-
-    # -- the loop's two steps --------------------------------------------------------------------
-
-    def train_apprentice(self, index: int, w: np.ndarray) -> dict[str, Any]:
-        """Train apprentice ``index`` on r = w.phi; its model waits in the iteration's staging folder.
-
-        Another method that reached the same w with the same parent (both start from mu_E - mu^(0)) has
-        trained this very apprentice already: its model and metrics are taken from ``irl/shared/``. The unit
-        w is compared to 6 decimals: the max-margin solver returns mu_E - mu^(0) to about 1e-8, and the
-        learner stores rewards as float32.
-        """
-        reward = LinearReward.for_apprentice(self.feature_map, w)
-        parent = self.warm_start_parent(w)
-        model_file = self.staging(index).folder / APPRENTICE_MODEL
-        parent_model = None if parent is None else self.paths.apprentice_model(self.method, parent)
-        shared = self.shared_entry(
-            "apprentice",
-            index=index,
-            w=np.round(reward.w, 6).tolist(),
-            parent=None if parent_model is None else behaviour_digest(parent_model),
-        )
-        if (shared / "metrics.json").is_file():
-            shutil.copyfile(shared / APPRENTICE_MODEL, model_file)
-            self.log(
-                f"learn {self.method}: iteration {index}: the same apprentice as another method's; reused"
-            )
-            return {
-                **read_json(shared / "metrics.json", "shared apprentice", "learn --force"),
-                "shared": True,
-            }
-        origin = "from scratch" if parent is None else f"warm from apprentice {parent}"
-        w_shown = np.round(reward.w, 3).tolist()
-        self.log(f"learn {self.method}: iteration {index}: training {origin} on w = {w_shown}")
-        seed = apprentice_seed(self.config.run.seed, index)
-        model, metrics = train(
-            self.scratch if parent is None else self.warm,
-            self.config.run.env_id,
-            self.config.run.horizon,
-            seed,
-            Stream.APPRENTICE_TRAIN,
-            reward_fn=reward,
-            init_from=parent_model,
-            early_stop=self.early_stop(reward),
-            replay=self.replayed_episodes() if parent is None else None,
-            goal_ok=self.config.goal_filter(),
-        )
-        if metrics["stopped_early"]:
-            self.log(
-                f"learn {self.method}: iteration {index}: matched the expert under w after "
-                f"{metrics['timesteps']} env steps"
-            )
-        save_model(model, model_file)
-        result = {
-            **metrics,
-            "seed": seed,
-            "reward_w": reward.w.tolist(),
-            "reward_offset": reward.offset,
-            "warm_start_from": parent,
-        }
-        publish(shared, {"metrics.json": to_json(result)}, {APPRENTICE_MODEL: model_file})
-        return {**result, "shared": False}
-
-    def estimate_mu(self, index: int) -> tuple[np.ndarray, np.ndarray]:
-        """mu and its standard error of policy ``index`` (0: uniform random) from fresh rollouts, or from
-        ``irl/shared/`` when another method has rolled out the same policy on the same seeds."""
-        run = self.config.run
-        pending = self.staging(index)
-        model_file = pending.folder / APPRENTICE_MODEL
-        policy: PolicySpec = Random((run.seed, Stream.MU_ROLLOUTS)) if index == 0 else Saved(model_file)
-        shared = self.shared_entry(
-            "mu", index=index, policy="random" if index == 0 else behaviour_digest(model_file)
-        )
-        if (shared / "mu.json").is_file():
-            record = read_json(shared / "mu.json", "shared mu", "learn --force")
-            pending.mu_wall_s = 0.0
-            if index == 0 and self.reuse > 0:
-                pending.random_episodes = load_episodes(shared / RANDOM_EPISODES, "rerun `irl learn --force`")
-            return np.asarray(record["mu"]), np.asarray(record["stderr"])
-        seeds = episode_seeds(Stream.MU_ROLLOUTS, run.seed, self.config.irl.mu_episodes, salt=index)
-        started = time.perf_counter()
-        episodes = self.runner.run(policy, seeds)
-        estimate = estimate_feature_expectations(
-            features_of(episodes, self.feature_map), self.config.features.gamma
-        )
-        pending.mu_wall_s = round(time.perf_counter() - started, 3)
-        arrays: dict[str, dict[str, np.ndarray]] = {}
-        if index == 0 and self.reuse > 0:
-            pending.random_episodes = episodes.take(slice(self.reuse))
-            arrays[RANDOM_EPISODES] = pending.random_episodes.arrays()
-        record = {"mu": estimate.mu.tolist(), "stderr": estimate.stderr.tolist()}
-        publish(shared, {"mu.json": to_json(record)}, arrays=arrays)
-        return estimate.mu, estimate.stderr
-
-    def commit(self, iteration: Iteration) -> None:
-        """Write iteration ``i``'s files into its staging folder and rename it onto ``iter_NNN``."""
-        pending = self.staging(iteration.index)
-        iteration.metrics["mu_wall_s"] = pending.mu_wall_s
-        if pending.random_episodes is not None:
-            write_npz(pending.folder / RANDOM_EPISODES, pending.random_episodes.arrays())
-        commit_iteration(pending.folder, self.paths.iteration_dir(self.method, iteration.index), iteration)
-        del self.pending[iteration.index]
+    def commit(iteration: Any) -> None:
+        store.commit(iteration)
         if iteration.index >= 1:
-            self.apprentice_mus[iteration.index] = iteration.mu
-        distance = np.linalg.norm(self.mu_expert - iteration.mu)
-        self.log(f"learn {self.method}: iteration {iteration.index} done, ||mu_E - mu|| = {distance:.4f}")
+            steps.apprentice_mus[iteration.index] = iteration.mu
+        distance = np.linalg.norm(mu_expert - iteration.mu)
+        log(f"learn {method}: iteration {iteration.index} done, ||mu_E - mu|| = {distance:.4f}")
 
-    # -- work shared between methods -------------------------------------------------------------
-
-    def shared_root(self, inputs: Digests, force: bool) -> Path:
-        """``irl/shared/<digest of the stage inputs>/``; folders of other inputs are stale and removed,
-        and ``--force`` redoes the shared work too."""
-        name = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()[:16]
-        base = self.paths.root / "irl" / "shared"
-        for stale in base.glob("*"):
-            if stale.is_dir() and (force or stale.name != name) and not stale.name.startswith("."):
-                shutil.rmtree(stale, ignore_errors=True)
-        return base / name
-
-    def shared_entry(self, kind: str, **key: Any) -> Path:
-        """The folder of one piece of shared work, named by the digest of everything it depends on."""
-        text = json.dumps({"kind": kind, **key}, sort_keys=True)
-        return self.shared / f"{kind}-{hashlib.sha256(text.encode()).hexdigest()[:24]}"
-
-    # -- what the steps are built from -----------------------------------------------------------
-
-    def staging(self, index: int) -> _Pending:
-        if index not in self.pending:
-            self.pending[index] = _Pending(make_staging_dir(self.paths.iteration_dir(self.method, index)))
-        return self.pending[index]
-
-    def warm_start_parent(self, w: np.ndarray) -> int | None:
-        """The earlier apprentice whose mu scores best under the new w (w . mu_j), if warm starts are on."""
-        if not self.config.apprentice.warm_start or not self.apprentice_mus:
-            return None
-        return max(self.apprentice_mus, key=lambda j: float(w @ self.apprentice_mus[j]))
-
-    def early_stop(self, reward: LinearReward) -> EarlyStop | None:
-        """Stop once the apprentice's recent episodes are within ``stop_gap`` of the expert under w."""
-        gap, gamma = self.config.apprentice.stop_gap, self.config.features.gamma
-        if gap <= 0:
-            return None
-        return EarlyStop(
-            self.config.apprentice.stop_episodes,
-            lambda achieved, desired: reward.gap_to(self.mu_expert, achieved, desired, gamma) <= gap,
+    start = time.perf_counter()
+    with steps.runner:
+        result = run_irl(
+            method=method,
+            mu_expert=mu_expert,
+            train_apprentice=steps.train_apprentice,
+            estimate_mu=steps.estimate_mu,
+            epsilon=config.irl.epsilon,
+            max_iterations=config.irl.max_iterations,
+            done=done,
+            on_iteration=commit,
+            constant_mu=1.0 - config.features.gamma**config.run.horizon,
         )
-
-    def replayed_episodes(self) -> Episodes | None:
-        """Iteration 0's random episodes, which start the buffer of an apprentice trained from scratch."""
-        if self.reuse == 0:
-            return None
-        path = self.paths.iteration_dir(self.method, 0) / RANDOM_EPISODES
-        return load_episodes(path, "rerun with `irl learn --force`")
-
-    # -- the whole stage -------------------------------------------------------------------------
-
-    def run(self, inputs: Digests, force: bool) -> None:
-        done = self.resume(inputs, force)
-        start = time.perf_counter()
-        with self.runner:
-            result = run_irl(
-                method=self.method,
-                mu_expert=self.mu_expert,
-                train_apprentice=self.train_apprentice,
-                estimate_mu=self.estimate_mu,
-                epsilon=self.config.irl.epsilon,
-                max_iterations=self.config.irl.max_iterations,
-                done=done,
-                on_iteration=self.commit,
-                constant_mu=1.0 - self.config.features.gamma**self.config.run.horizon,
-            )
-        history_path = self.paths.history(self.method)
-        wall = time.perf_counter() - start
-        write_json(history_path, history_record(self.method, self.config, self.expert, result, wall))
-        noise_floor = float(self.expert["noise_floor"])
-        caveat = (
-            f" (below the noise floor {noise_floor:.4f} of mu_E)" if result.final_t <= noise_floor else ""
-        )
-        outcome = f"{result.stop_reason} with t = {result.final_t:.4f}{caveat}"
-        self.log(f"learn {self.method}: {outcome} -> {history_path}")
-
-
-def publish(
-    folder: Path,
-    texts: dict[str, str],
-    files: dict[str, Path] | None = None,
-    arrays: dict[str, dict[str, np.ndarray]] | None = None,
-) -> None:
-    """Write a shared entry in a staging folder and rename it onto ``folder`` in one step; when another
-    method got there first (both are the same work), keep theirs."""
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    staging = make_staging_dir(folder)
-    for name, text in texts.items():
-        (staging / name).write_text(text, encoding="utf-8")
-    for name, source in (files or {}).items():
-        shutil.copyfile(source, staging / name)
-    for name, content in (arrays or {}).items():
-        write_npz(staging / name, content)
-    try:
-        os.replace(staging, folder)
-    except OSError:  # the folder exists and is not empty: the same entry, already published
-        shutil.rmtree(staging, ignore_errors=True)
-
-
-def run_learn(config: Config, paths: RunPaths, method: str, force: bool, log: Log) -> None:
-    """The IRL loop of ``method``, skipped when its history is up to date, resumed where it can be."""
-    require(paths.expert_features, "features")
-    stamp = StageStamp(f"learn {method}", config, paths)
-    if stamp.skip(force, log):
-        return
-    MethodRun(config, paths, method, log).run(stamp.inputs, force)
-    stamp.record()
-
-
-def run_learn_stage(
-    config: Config, paths: RunPaths, force: bool, log: Log, methods: Sequence[str] | None = None
-) -> None:
-    """``irl learn``: the loop of each method (every one of [irl] methods by default), then the summary."""
-    for method in config.irl.methods if methods is None else methods:
-        run_learn(config, paths, method, force, log)
+    record = history_record(method, config, expert, result, time.perf_counter() - start)
+    write_json(paths.history(method), record)
+    caveat = " (below the noise floor {:.4f} of mu_E)".format(record["noise_floor"])
+    caveat = caveat if record["final_t_below_noise_floor"] else ""
+    outcome = f"{result.stop_reason} with t = {result.final_t:.4f}{caveat}"
+    log(f"learn {method}: {outcome} -> {paths.history(method)}")
     write_irl_summary(config, paths)
 
 

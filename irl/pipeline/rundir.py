@@ -1,34 +1,7 @@
-"""The layout of ``runs/<name>/`` and the per-stage parameter files that drive skipping."""
+"""The layout of ``runs/<name>/``: where every artifact of a run lies."""
 
 from dataclasses import dataclass
 from pathlib import Path
-
-from common.errors import UserError
-from common.files import write_if_changed
-from irl.config import Config, load_config, section_toml
-
-#: config sections each stage reads; a change in one of them makes the stage (and what follows) stale.
-STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
-    "expert": ("run", "expert", "style"),
-    "task-only": ("run", "expert.style", "style", "features", "apprentice"),
-    "demos": ("run", "expert.style", "style", "demos"),
-    "features": ("run", "expert.style", "style", "features"),
-    "bc": ("run", "bc"),
-    "learn": ("run", "expert.style", "style", "demos.goal_region", "features", "irl", "apprentice"),
-    "evaluate": ("run", "expert.style", "style", "demos.goal_region", "evaluate"),
-    "transfer": (
-        "run",
-        "expert.style",
-        "style",
-        "demos.goal_region",
-        "features",
-        "apprentice",
-        "evaluate",
-        "transfer",
-    ),
-    "report": ("report",),
-}
-
 
 #: The file name of an apprentice's SB3 model inside its iteration folder.
 APPRENTICE_MODEL = "apprentice.zip"
@@ -133,23 +106,3 @@ class RunPaths:
     @property
     def report_dir(self) -> Path:
         return self.root / "report"
-
-
-def prepare_run(run_dir: Path, config_path: Path | None, overrides: list[str]) -> tuple[Config, RunPaths]:
-    """Resolve the run's config and record it: ``config.toml`` plus one parameter file per stage.
-
-    Files are rewritten only when their content changes, so their mtimes say when a stage's inputs
-    last changed. Without ``config_path`` the run's stored ``config.toml`` is used.
-    """
-    paths = RunPaths(run_dir)
-    if run_dir.exists() and not run_dir.is_dir():
-        raise UserError(f"run directory {run_dir} is a file; choose another --run-dir")
-    if config_path is None:
-        if not paths.config.is_file():
-            raise UserError(f"{run_dir} has no config.toml yet; pass --config CONFIG to start this run")
-        config_path = paths.config
-    config = load_config(config_path, overrides)
-    write_if_changed(paths.config, config.to_toml())
-    for stage, sections in STAGE_SECTIONS.items():
-        write_if_changed(paths.params(stage), section_toml(config, *sections))
-    return config, paths

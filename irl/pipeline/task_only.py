@@ -5,25 +5,20 @@ import time
 
 from common.files import write_json
 from experts.seeding import Stream
-from irl.config import Config
-from irl.pipeline.freshness import Log, StageStamp
-from irl.pipeline.rundir import RunPaths
+from irl.pipeline.job import StageJob
 from irl.pipeline.wiring import agent_settings
 
 
-def run_task_only(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+def run_task_only(job: StageJob) -> None:
     """Train TD3/DDPG + HER with the [apprentice] settings (its from-scratch budget, no early stop) on
     the env's own reward, on the run's goals. Without a style the expert is that agent: the stage only
     records so in ``task_only/metrics.json``."""
-    stamp = StageStamp("task-only", config, paths)
-    if stamp.skip(force, log):
-        return
+    config, paths, log = job.config, job.paths, job.log
     if not config.run_style.active:
         paths.task_only_model.unlink(missing_ok=True)
         write_json(
             paths.task_only_metrics, {"trained": False, "why": "no style: the expert is the task-only agent"}
         )
-        stamp.record()
         log("task-only: no style, so the expert itself is the task-only agent; nothing to train")
         return
     from experts.training import save_model, train  # the simulator, only where there is training to do
@@ -39,5 +34,4 @@ def run_task_only(config: Config, paths: RunPaths, force: bool, log: Log) -> Non
         paths.task_only_metrics,
         {"trained": True, **metrics, "seed": run.seed, "wall_s": round(time.perf_counter() - start, 3)},
     )
-    stamp.record()
     log(f"task-only: trained in {metrics['train_wall_s']:.0f} s -> {paths.task_only_model}")

@@ -21,24 +21,21 @@ agent that fails where the true reward's agent also fails shows the learner's li
 """
 
 import dataclasses
-import hashlib
-import json
-import os
 import shutil
 import time
 from typing import Any
 
 import numpy as np
 
-from common.files import make_staging_dir, read_json, to_json, write_json
+from common.files import content_key, read_json, staged_folder, write_json
 from experts.rollouts import RolloutRunner
-from experts.seeding import Stream, episode_seeds
+from experts.seeding import Stream, episode_seeds, transfer_seed
 from features import LinearReward
 from irl.config import Config
 from irl.pipeline.evaluate import true_task_scores
-from irl.pipeline.freshness import Log, StageStamp
+from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history
-from irl.pipeline.records import require
+from irl.pipeline.job import StageJob
 from irl.pipeline.rundir import TRUE_REWARD_AGENT, RunPaths
 from irl.pipeline.wiring import agent_settings, feature_map_of, rollout_runner
 
@@ -66,12 +63,6 @@ def true_reward_weights(config: Config) -> np.ndarray:
     return np.eye(dim)[0]
 
 
-def agent_seed(root_seed: int, method: str, env_id: str) -> int:
-    """A transferred agent's training seed: its own, distinct from every apprentice's."""
-    text = f"transfer/{method}/{env_id}".encode()
-    return int(np.random.SeedSequence([root_seed, *text]).generate_state(1)[0])
-
-
 def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
     """Everything a transferred agent depends on, as a digest: a finished agent is reused only if equal."""
     sections = config.to_dict()
@@ -88,7 +79,7 @@ def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
         "episodes": config.evaluate.episodes,
         "region": config.demos.goal_region,
     }
-    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+    return content_key(record)
 
 
 def _train_and_score(
@@ -113,7 +104,7 @@ def _train_and_score(
         timesteps=cfg.timesteps,
         learning_rate=cfg.learning_rate,
     )
-    seed = agent_seed(cfg.seed, method, env_id)
+    seed = transfer_seed(cfg.seed, method, env_id)
     log(f"transfer: {method} in {env_id}: training from scratch on w = {np.round(reward.w, 3).tolist()}")
     start = time.perf_counter()
     model, metrics = train(
@@ -125,25 +116,21 @@ def _train_and_score(
         reward_fn=reward,
         goal_ok=config.goal_filter(),
     )
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    staging = make_staging_dir(folder)
-    save_model(model, staging / "model.zip")
-    seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
-    episodes = runner.run(Saved(staging / "model.zip"), seeds)
-    result = {
-        "key": key,
-        "method": method,
-        "env_id": env_id,
-        "seed": seed,
-        "w": reward.w.tolist(),
-        **metrics,
-        **true_task_scores(config, episodes),
-        "wall_s": round(time.perf_counter() - start, 3),
-    }
-    (staging / "metrics.json").write_text(to_json(result), encoding="utf-8")
-    if folder.exists():
-        shutil.rmtree(folder)
-    os.replace(staging, folder)
+    with staged_folder(folder) as staging:
+        save_model(model, staging / "model.zip")
+        seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
+        episodes = runner.run(Saved(staging / "model.zip"), seeds)
+        result = {
+            "key": key,
+            "method": method,
+            "env_id": env_id,
+            "seed": seed,
+            "w": reward.w.tolist(),
+            **metrics,
+            **true_task_scores(config, episodes),
+            "wall_s": round(time.perf_counter() - start, 3),
+        }
+        write_json(staging / "metrics.json", result)
     log(
         f"transfer: {method} in {env_id}: success {result['success_rate']:.3f} "
         f"({metrics['timesteps']} env steps, {result['wall_s']:.0f} s)"
@@ -151,16 +138,12 @@ def _train_and_score(
     return result
 
 
-def run_transfer(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+def run_transfer(job: StageJob) -> None:
     """Every method's reward and the true one, a fresh agent each per env of [transfer] envs ->
     ``transfer/results.json``."""
+    config, paths, log = job.config, job.paths, job.log
     methods = list(config.irl.methods)
-    for method in methods:
-        require(paths.history(method), f"learn --method {method}")
-    stamp = StageStamp("transfer", config, paths)
-    if stamp.skip(force, log):
-        return
-    if force and paths.transfer_dir.exists():
+    if job.force and paths.transfer_dir.exists():
         shutil.rmtree(paths.transfer_dir)
     rewards = {
         m: transfer_weights(load_history(paths.history(m), m), config.transfer.reward) for m in methods
@@ -181,5 +164,4 @@ def run_transfer(config: Config, paths: RunPaths, force: bool, log: Log) -> None
             "agents": agents,
         },
     )
-    stamp.record()
     log(f"transfer: {len(agents)} agents -> {paths.transfer_results}")

@@ -104,8 +104,3 @@ def expert_policy(config: Config, paths: RunPaths) -> "PolicySpec":
 def features_of(episodes: Episodes, feature_map: FeatureMap) -> np.ndarray:
     """phi of the states reached after each action, shape (E, T, k)."""
     return feature_map(episodes.achieved_goal[:, 1:], episodes.desired_goal[:, 1:])
-
-
-def apprentice_seed(root_seed: int, index: int) -> int:
-    """The training seed of apprentice ``index``: one per iteration, reproducible from the run's seed."""
-    return int(np.random.SeedSequence([root_seed, index]).generate_state(1)[0])

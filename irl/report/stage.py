@@ -2,11 +2,9 @@
 
 from common.files import read_json, write_text
 from features.maps import REACH_THRESHOLD
-from irl.config import Config
-from irl.pipeline.freshness import Log, StageStamp
 from irl.pipeline.history import load_history
-from irl.pipeline.records import load_evaluation, require
-from irl.pipeline.rundir import RunPaths
+from irl.pipeline.job import StageJob
+from irl.pipeline.records import load_evaluation
 from irl.report.baselines import baseline_columns, baseline_finding, baseline_rows
 from irl.report.document import (
     html_document,
@@ -28,17 +26,11 @@ from irl.report.figures import (
 )
 
 
-def run_report(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+def run_report(job: StageJob) -> None:
     """Write ``report/index.html``, ``report/report.md`` and the PNG figures from the run's files."""
+    config, paths, log = job.config, job.paths, job.log
     methods = list(config.irl.methods)
-    earlier = [(paths.expert_metrics, "expert"), (paths.demos, "demos"), (paths.expert_features, "features")]
-    earlier += [(paths.history(m), f"learn --method {m}") for m in methods] + [(paths.evaluation, "evaluate")]
-    for path, stage in earlier:  # the first missing artifact names the stage to run
-        require(path, stage)
     out = paths.report_dir
-    stamp = StageStamp("report", config, paths)
-    if stamp.skip(force, log):
-        return
     evaluation = load_evaluation(paths.evaluation)
     histories = {m: load_history(paths.history(m), m) for m in methods}
     figures = {
@@ -86,5 +78,4 @@ def run_report(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
         out / "index.html",
         html_document(rows, summary, figures, config_text, libraries, evaluation, out, finding, baselines),
     )
-    stamp.record()
     log(f"report: {out / 'index.html'}")

@@ -5,19 +5,13 @@ import numpy as np
 from common.files import write_json
 from experts.demos import load_demos
 from features import estimate_feature_expectations
-from irl.config import Config
-from irl.pipeline.freshness import Log, StageStamp
-from irl.pipeline.records import require
-from irl.pipeline.rundir import RunPaths
+from irl.pipeline.job import StageJob
 from irl.pipeline.wiring import feature_map_of, features_of
 
 
-def run_features(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+def run_features(job: StageJob) -> None:
     """mu_E, its standard error and noise floor into ``expert_features.json``."""
-    require(paths.demos, "demos")
-    stamp = StageStamp("features", config, paths)
-    if stamp.skip(force, log):
-        return
+    config, paths, log = job.config, job.paths, job.log
     feature_map = feature_map_of(config)
     episodes = load_demos(paths.demos, env_id=config.run.env_id, horizon=config.run.horizon)
     estimate = estimate_feature_expectations(features_of(episodes, feature_map), config.features.gamma)
@@ -34,5 +28,4 @@ def run_features(config: Config, paths: RunPaths, force: bool, log: Log) -> None
             "components": list(feature_map.component_names),
         },
     )
-    stamp.record()
     log(f"features: mu_E = {np.round(estimate.mu, 4).tolist()} (noise floor {estimate.noise_floor:.4f})")

@@ -1,0 +1,154 @@
+"""The two steps the IRL loop calls, on the Panda arm: train an apprentice on r = w.phi, estimate a
+policy's mu. What one method finishes, another with the same inputs takes from :class:`SharedWork`."""
+
+import dataclasses
+import shutil
+import time
+from typing import Any
+
+import numpy as np
+
+from common.errors import UserError
+from common.files import read_json, to_json
+from experts.episodes import load_episodes
+from experts.policies import PolicySpec, Random, Saved, behaviour_digest
+from experts.seeding import Stream, apprentice_seed, episode_seeds
+from experts.training import EarlyStop, save_model, train
+from features import LinearReward, estimate_feature_expectations
+from irl.config import Config
+from irl.pipeline.freshness import Log
+from irl.pipeline.iteration_store import RANDOM_EPISODES, IterationStore
+from irl.pipeline.rundir import APPRENTICE_MODEL
+from irl.pipeline.shared_work import SharedWork
+from irl.pipeline.wiring import agent_settings, feature_map_of, features_of, rollout_runner
+
+
+class ApprenticeSteps:
+    """``train_apprentice`` and ``estimate_mu`` of one method's loop; models wait in the store's
+    staging folders until their iteration is committed."""
+
+    def __init__(
+        self, config: Config, method: str, mu_expert: np.ndarray, store: IterationStore, log: Log
+    ) -> None:
+        self.config, self.method, self.mu_expert, self.store, self.log = config, method, mu_expert, store, log
+        self.feature_map = feature_map_of(config)
+        self.reuse = min(config.apprentice.reuse_episodes, config.irl.mu_episodes)
+        if self.reuse * config.run.horizon > config.apprentice.buffer_size:
+            raise UserError(
+                f"apprentice.reuse_episodes = {self.reuse} episodes of {config.run.horizon} steps do not "
+                f"fit apprentice.buffer_size = {config.apprentice.buffer_size}; lower one or raise the other"
+            )
+        self.scratch = agent_settings(config.apprentice, config.features.gamma)
+        self.warm = dataclasses.replace(self.scratch, timesteps=config.apprentice.warm_start_timesteps)
+        self.runner = rollout_runner(config, demo_goals=True)  # mu on the goals mu_E was measured on
+        self.apprentice_mus: dict[int, np.ndarray] = {}
+        self.shared: SharedWork | None = None  # set by the stage once the inputs are known
+
+    def _say(self, message: str) -> None:
+        self.log(f"learn {self.method}: {message}")
+
+    def train_apprentice(self, index: int, w: np.ndarray) -> dict[str, Any]:
+        """Train apprentice ``index`` on r = w.phi; its model waits in the iteration's staging folder.
+
+        Another method that reached the same w with the same parent (both start from mu_E - mu^(0)) has
+        trained this very apprentice already: its model and metrics are taken from the shared work. The
+        unit w is compared to 6 decimals: the max-margin solver returns mu_E - mu^(0) to about 1e-8, and
+        the learner stores rewards as float32.
+        """
+        assert self.shared is not None
+        reward = LinearReward.for_apprentice(self.feature_map, w)
+        parent = self.warm_start_parent(w)
+        model_file = self.store.staging(index).folder / APPRENTICE_MODEL
+        parent_model = None if parent is None else self.store.model(parent)
+        shared = self.shared.entry(
+            "apprentice",
+            index=index,
+            w=np.round(reward.w, 6).tolist(),
+            parent=None if parent_model is None else behaviour_digest(parent_model),
+        )
+        if (shared / "metrics.json").is_file():
+            shutil.copyfile(shared / APPRENTICE_MODEL, model_file)
+            self._say(f"iteration {index}: the same apprentice as another method's; reused")
+            done = read_json(shared / "metrics.json", "shared apprentice", "learn --force")
+            return {**done, "shared": True}
+        origin = "from scratch" if parent is None else f"warm from apprentice {parent}"
+        self._say(f"iteration {index}: training {origin} on w = {np.round(reward.w, 3).tolist()}")
+        seed = apprentice_seed(self.config.run.seed, index)
+        model, metrics = train(
+            self.scratch if parent is None else self.warm,
+            self.config.run.env_id,
+            self.config.run.horizon,
+            seed,
+            Stream.APPRENTICE_TRAIN,
+            reward_fn=reward,
+            init_from=parent_model,
+            early_stop=self.early_stop(reward),
+            replay=self.replayed_episodes() if parent is None else None,
+            goal_ok=self.config.goal_filter(),
+        )
+        if metrics["stopped_early"]:
+            self._say(f"iteration {index}: matched the expert under w after {metrics['timesteps']} env steps")
+        save_model(model, model_file)
+        result = {
+            **metrics,
+            "seed": seed,
+            "reward_w": reward.w.tolist(),
+            "reward_offset": reward.offset,
+            "warm_start_from": parent,
+        }
+        SharedWork.publish(shared, {"metrics.json": to_json(result)}, {APPRENTICE_MODEL: model_file})
+        return {**result, "shared": False}
+
+    def estimate_mu(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """mu and its standard error of policy ``index`` (0: uniform random) from fresh rollouts, or from
+        the shared work when another method has rolled out the same policy on the same seeds."""
+        assert self.shared is not None
+        run = self.config.run
+        pending = self.store.staging(index)
+        model_file = pending.folder / APPRENTICE_MODEL
+        policy: PolicySpec = Random((run.seed, Stream.MU_ROLLOUTS)) if index == 0 else Saved(model_file)
+        shared = self.shared.entry(
+            "mu", index=index, policy="random" if index == 0 else behaviour_digest(model_file)
+        )
+        if (shared / "mu.json").is_file():
+            record = read_json(shared / "mu.json", "shared mu", "learn --force")
+            pending.mu_wall_s = 0.0
+            if index == 0 and self.reuse > 0:
+                pending.random_episodes = load_episodes(shared / RANDOM_EPISODES, "rerun `irl learn --force`")
+            return np.asarray(record["mu"]), np.asarray(record["stderr"])
+        seeds = episode_seeds(Stream.MU_ROLLOUTS, run.seed, self.config.irl.mu_episodes, salt=index)
+        started = time.perf_counter()
+        episodes = self.runner.run(policy, seeds)
+        estimate = estimate_feature_expectations(
+            features_of(episodes, self.feature_map), self.config.features.gamma
+        )
+        pending.mu_wall_s = round(time.perf_counter() - started, 3)
+        arrays = {}
+        if index == 0 and self.reuse > 0:
+            pending.random_episodes = episodes.take(slice(self.reuse))
+            arrays[RANDOM_EPISODES] = pending.random_episodes.arrays()
+        record = {"mu": estimate.mu.tolist(), "stderr": estimate.stderr.tolist()}
+        SharedWork.publish(shared, {"mu.json": to_json(record)}, arrays=arrays)
+        return estimate.mu, estimate.stderr
+
+    def warm_start_parent(self, w: np.ndarray) -> int | None:
+        """The earlier apprentice whose mu scores best under the new w (w . mu_j), if warm starts are on."""
+        if not self.config.apprentice.warm_start or not self.apprentice_mus:
+            return None
+        return max(self.apprentice_mus, key=lambda j: float(w @ self.apprentice_mus[j]))
+
+    def early_stop(self, reward: LinearReward) -> EarlyStop | None:
+        """Stop once the apprentice's recent episodes are within ``stop_gap`` of the expert under w."""
+        gap, gamma = self.config.apprentice.stop_gap, self.config.features.gamma
+        if gap <= 0:
+            return None
+        return EarlyStop(
+            self.config.apprentice.stop_episodes,
+            lambda achieved, desired: reward.gap_to(self.mu_expert, achieved, desired, gamma) <= gap,
+        )
+
+    def replayed_episodes(self) -> Any:
+        """Iteration 0's random episodes, which start the buffer of an apprentice trained from scratch."""
+        if self.reuse == 0:
+            return None
+        return load_episodes(self.store.random_episodes_file(), "rerun with `irl learn --force`")

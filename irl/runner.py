@@ -1,0 +1,107 @@
+"""Running stages by the registry: record the config, check what a stage needs, skip it while its stamp
+holds, run it, stamp it. ``irl pipeline``, every stage subcommand, the sweep's tasks and the benchmark
+all come through here, so every stage skips, stamps and names a missing prerequisite the same way."""
+
+from pathlib import Path
+
+from common.errors import UserError
+from common.files import write_if_changed
+from irl.config import Config, load_config, section_toml
+from irl.pipeline.freshness import Log, StageStamp
+from irl.pipeline.job import StageJob
+from irl.pipeline.rundir import RunPaths
+from irl.stages import BY_NAME, PIPELINE, STAGES, Stage, stage_files
+
+
+def load_run(run_dir: Path, config_path: Path | None, overrides: list[str]) -> tuple[Config, RunPaths]:
+    """The run's config (``config_path``, or else the run's stored ``config.toml``), recording nothing."""
+    paths = RunPaths(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise UserError(f"run directory {run_dir} is a file; choose another --run-dir")
+    if config_path is None:
+        if not paths.config.is_file():
+            raise UserError(f"{run_dir} has no config.toml yet; pass --config CONFIG to start this run")
+        config_path = paths.config
+    return load_config(config_path, overrides), paths
+
+
+def prepare_run(run_dir: Path, config_path: Path | None, overrides: list[str]) -> tuple[Config, RunPaths]:
+    """Resolve the run's config and record it: ``config.toml`` plus one parameter file per stage.
+
+    Files are rewritten only when their content changes, so their mtimes say when a stage's inputs
+    last changed (what make goes by). The caller holds the run folder's lock.
+    """
+    config, paths = load_run(run_dir, config_path, overrides)
+    write_if_changed(paths.config, config.to_toml())
+    for stage in STAGES:
+        write_if_changed(paths.params(stage.name), section_toml(config, *stage.sections))
+    return config, paths
+
+
+def _stamps(stage: Stage, config: Config, paths: RunPaths, methods: list[str] | None) -> list[StageStamp]:
+    if not stage.per_method:
+        return [StageStamp(stage.name, stage_files(stage, config, paths), paths)]
+    return [
+        StageStamp(f"{stage.name} {m}", stage_files(stage, config, paths, m), paths)
+        for m in (methods or config.irl.methods)
+    ]
+
+
+def needed(stage: Stage) -> list[Stage]:
+    """Every stage ``stage`` depends on, directly or not, in pipeline order."""
+    names = set(stage.needs)
+    for name in stage.needs:
+        names |= {s.name for s in needed(BY_NAME[name])}
+    return [s for s in STAGES if s.name in names]
+
+
+def check_needs(stage: Stage, config: Config, paths: RunPaths) -> None:
+    """A one-line error naming the first earlier stage whose output is missing."""
+    for earlier in needed(stage):
+        for stamp in _stamps(earlier, config, paths, None):
+            missing = next((p for p in stamp.files.outputs if not p.exists()), None)
+            if missing is not None:
+                command = stamp.stage.replace(" ", " --method ")  # learn max-margin
+                raise UserError(f"{missing} does not exist; run `irl {command}` first")
+
+
+def run_stage(
+    name: str, config: Config, paths: RunPaths, force: bool, log: Log, methods: list[str] | None = None
+) -> None:
+    """Run one stage (one per-method stamp at a time), skipping what its stamps say is up to date.
+
+    The stamps are checked before the stage's module is imported, so a stage with nothing to do answers
+    at once; each is made again right before its work, so its recorded cost is its own.
+    """
+    stage = BY_NAME[name]
+    check_needs(stage, config, paths)
+    stale = []
+    for stamp in _stamps(stage, config, paths, methods):
+        if not force and stamp.state() == "up to date":
+            stamp.say_up_to_date(log)
+        else:
+            stale.append(stamp)
+    if not stale:
+        return
+    function = stage.load()
+    for checked in stale:
+        stamp = StageStamp(checked.stage, checked.files, paths)
+        method = checked.stage.partition(" ")[2] or None
+        function(StageJob(config, paths, force, log, stamp.inputs, method))
+        stamp.record()
+
+
+def run_pipeline(config: Config, paths: RunPaths, force: bool, log: Log) -> None:
+    """Every stage of the pipeline in order, on one pool of rollout workers; those up to date skip."""
+    from irl.pipeline.wiring import one_rollout_pool
+
+    with one_rollout_pool():
+        for stage in PIPELINE:
+            run_stage(stage.name, config, paths, force, log)
+
+
+def stage_status(config: Config, paths: RunPaths, pipeline_only: bool = False) -> dict[str, str]:
+    """Each stamp's state under the same rule the runner skips by (of the pipeline's stages only, or
+    of every stage)."""
+    stages = PIPELINE if pipeline_only else STAGES
+    return {stamp.stage: stamp.state() for stage in stages for stamp in _stamps(stage, config, paths, None)}
