@@ -1,6 +1,6 @@
-# Apprenticeship-learning pipeline. Every stage is a real file target whose prerequisites are the
-# upstream artifact and the stage's own parameter file (runs/<name>/params/<stage>.toml), which
-# `irl configure` rewrites only when that stage's config sections change. Make decides by mtime when
+# Apprenticeship-learning pipeline. Every stage is a real file target (mk/stages.mk, generated from
+# the stage registry) whose prerequisites are the upstream artifacts and the stage's own parameter
+# file (runs/<name>/params/<stage>.toml), which `irl configure` rewrites only when that stage's config sections change. Make decides by mtime when
 # to ask; the command itself decides by content (runs/<name>/stamps/) whether there is work to do.
 # `make run` is `irl pipeline`: the same stages and the same skipping, in one process whose rollout
 # workers start once (starting torch, the simulator and the workers nine times cost about 20 s).
@@ -18,22 +18,16 @@ IRL := $(VENV)/bin/irl
 INSTALLED := $(VENV)/.installed
 
 P := $(RUN)/params
-PARAMS := $(P)/expert.toml $(P)/task-only.toml $(P)/demos.toml $(P)/features.toml $(P)/bc.toml $(P)/learn.toml $(P)/evaluate.toml $(P)/transfer.toml $(P)/report.toml
-EXPERT := $(RUN)/expert/metrics.json
-TASK_ONLY := $(RUN)/task_only/metrics.json
-DEMOS := $(RUN)/demos.npz
-FEATURES := $(RUN)/expert_features.json
-BC := $(RUN)/bc/metrics.json
-LEARNED := $(RUN)/irl/summary.json
-EVALUATION := $(RUN)/evaluation.json
-REPORT := $(RUN)/report/index.html
-TRANSFER := $(RUN)/transfer/results.json
+# The stage targets (expert, task-only, demos, features, bc, learn, evaluate, transfer, report) and
+# their file rules, generated from the stage registry (irl/stages.py).
+include mk/stages.mk
+.PHONY: $(STAGE_TARGETS)
 
-.PHONY: help install run expert task-only demos features bc irl evaluate report transfer status sweep test test-all lint bench
+.PHONY: help install run status sweep test test-all lint bench generated
 
 ## help     : list the targets
 help:
-	@grep -E '^## ' $(MAKEFILE_LIST) | sed 's/^## /  make /'
+	@grep -hE '^## ' $(MAKEFILE_LIST) | sed 's/^## /  make /'
 	@echo "  variables: CONFIG=$(CONFIG) RUN=$(RUN)"
 
 ## install  : create $(VENV) and install the project, Ray for sweeps and the dev tools (done on demand)
@@ -50,52 +44,6 @@ $(PARAMS) &: $(CONFIG) | $(INSTALLED)
 ## run      : the whole pipeline on CONFIG into RUN, rebuilding only what is stale (one process)
 run: $(PARAMS)
 	$(IRL) pipeline --run-dir $(RUN)
-
-## expert   : train (or script) the expert -> RUN/expert/
-expert: $(EXPERT)
-$(EXPERT): $(P)/expert.toml
-	$(IRL) expert --run-dir $(RUN)
-
-## task-only: style runs: the agent trained on the task reward alone -> RUN/task_only/
-task-only: $(TASK_ONLY)
-$(TASK_ONLY): $(P)/task-only.toml
-	$(IRL) task-only --run-dir $(RUN)
-
-## demos    : roll the expert out -> RUN/demos.npz
-demos: $(DEMOS)
-$(DEMOS): $(P)/demos.toml $(EXPERT)
-	$(IRL) demos --run-dir $(RUN)
-
-## features : expert feature expectations -> RUN/expert_features.json
-features: $(FEATURES)
-$(FEATURES): $(P)/features.toml $(DEMOS)
-	$(IRL) features --run-dir $(RUN)
-
-## bc       : the behaviour-cloning baseline on the demonstrations -> RUN/bc/
-bc: $(BC)
-$(BC): $(P)/bc.toml $(DEMOS)
-	$(IRL) bc --run-dir $(RUN)
-
-## irl      : every IRL loop of [irl] methods (resumable) -> RUN/irl/<method>/
-irl: $(LEARNED)
-$(LEARNED): $(P)/learn.toml $(FEATURES)
-	$(IRL) learn --run-dir $(RUN)
-
-## evaluate : score every policy on the true task -> RUN/evaluation.json
-evaluate: $(EVALUATION)
-$(EVALUATION): $(P)/evaluate.toml $(EXPERT) $(TASK_ONLY) $(BC) $(LEARNED)
-	$(IRL) evaluate --run-dir $(RUN)
-
-## report   : tables and figures -> RUN/report/index.html
-report: $(REPORT)
-$(REPORT): $(P)/report.toml $(EVALUATION)
-	$(IRL) report --run-dir $(RUN)
-
-## transfer : not in run (minutes): fresh agents on each method's reward in [transfer] envs, then the report
-transfer: $(TRANSFER) $(EVALUATION) $(P)/report.toml
-	$(IRL) report --run-dir $(RUN)
-$(TRANSFER): $(P)/transfer.toml $(LEARNED)
-	$(IRL) transfer --run-dir $(RUN)
 
 ## status   : which stages of RUN are up to date
 status: | $(INSTALLED)
@@ -117,6 +65,10 @@ test-all: | $(INSTALLED)
 ## bench    : benchmarks on RUN (needs its features stage) -> runs/bench.json
 bench: $(FEATURES)
 	$(IRL) bench --run-dir $(RUN) --out runs/bench.json
+
+## generated: rewrite the generated files: mk/stages.mk (stage rules) and docs/configuration.md
+generated: | $(INSTALLED)
+	$(VENV)/bin/python -m irl.generated
 
 ## lint     : ruff (lint and format) and mypy
 lint: | $(INSTALLED)

@@ -178,7 +178,7 @@ STAGES: tuple[Stage, ...] = (
     ),
     Stage(
         "transfer",
-        "train fresh agents on each method's reward, in [transfer] envs (not in pipeline)",
+        "train fresh agents on each method's reward and the true one, in [transfer] envs",
         _load_transfer,
         sections=(
             "run",
@@ -261,12 +261,12 @@ def _make_rule(stage: Stage) -> list[str]:
     redraws the stages that show its outputs."""
     var = _make_variable(stage)
     readers = [s for s in STAGES if stage.name in s.reads_if_present]
-    note = "" if stage.in_pipeline else " (not in run; then " + ", ".join(s.name for s in readers) + ")"
+    note = "" if stage.in_pipeline else "; not in run (minutes), redraws " + ", ".join(s.name for s in readers)
     lines = [f"## {stage.name:<9}: {stage.help}{note}"]
     if stage.in_pipeline:
         lines.append(f"{stage.name}: $({var})")
     else:
-        after = " ".join(f"$({_make_variable(r)}) {_make_prerequisites(r)}" for r in readers)
+        after = " ".join(_make_prerequisites(r) for r in readers)
         lines.append(f"{stage.name}: $({var}) {after}".rstrip())
         lines += [f"\t$(IRL) {r.name} --run-dir $(RUN)" for r in readers]
     lines += [f"$({var}): {_make_prerequisites(stage)}", f"\t$(IRL) {stage.name} --run-dir $(RUN)", ""]

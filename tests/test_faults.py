@@ -329,9 +329,12 @@ def test_run_dir_below_a_file(tmp_path, capsys):
     assert "is not a directory" in _one_line(capsys.readouterr().err)
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root ignores directory permissions")
-def test_unwritable_run_dir(tmp_path, capsys):
-    locked = tmp_path / "locked"
-    locked.mkdir(mode=0o500)
-    assert main(["expert", "--config", SMOKE, "--run-dir", str(locked / "run")]) == 2
-    assert "permission denied" in _one_line(capsys.readouterr().err)
+def test_an_artifact_that_cannot_be_written(tmp_path, capsys):
+    """A folder where the expert's metrics file must go: the write fails for every user, root included
+    (root ignores permission bits), and the error names the file, in one line."""
+    blocked = tmp_path / "run" / "expert" / "metrics.json"
+    blocked.mkdir(parents=True)
+    assert main(["expert", "--config", SMOKE, "--run-dir", str(tmp_path / "run")]) == 2
+    err = _one_line(capsys.readouterr().err)
+    assert "cannot write" in err and "metrics.json" in err and "choose another --run-dir" in err
+    assert not (tmp_path / "run" / "stamps" / "expert.json").exists()

@@ -67,7 +67,10 @@ def test_matplotlib_only_in_the_report_the_simulator_in_the_pipeline_ray_in_the_
     imported = {n.split(".")[0] for n in _imports(path)}
     if "report" not in path.relative_to(ROOT).parts:
         assert "matplotlib" not in imported
-    if path.parent.name != "pipeline" and path.name not in ("bench.py", "sweep.py"):
+    if path.parent.name != "pipeline" and path.relative_to(ROOT) not in (
+        Path("irl/bench.py"),
+        Path("irl/sweep.py"),
+    ):
         assert imported & SIMULATOR == set()
     if path.relative_to(ROOT) != Path("irl/sweep.py"):
         assert "ray" not in imported
@@ -107,3 +110,18 @@ def test_stages_that_only_read_files_load_no_simulator_and_no_solver():
     """features, task-only without a style and report start in a fraction of a second (issue 13)."""
     loaded = _loaded_after("import irl.pipeline.expert_features, irl.pipeline.task_only, irl.report.stage")
     assert {"torch", "stable_baselines3", "pybullet", "cvxpy"} & loaded == set()
+
+
+@pytest.mark.parametrize("path", _files("irl", "pipeline"), ids=_ids)
+def test_the_pipeline_layer_imports_neither_the_report_nor_the_layers_above(path):
+    """The registry (irl.stages) and runner sit above both the pipeline and the report."""
+    above = {"irl.report", "irl.stages", "irl.runner", "irl.cli", "irl.sweep", "irl.bench", "irl.generated"}
+    assert {n for n in _imports(path) if any(n == a or n.startswith(a + ".") for a in above)} == set()
+
+
+@pytest.mark.parametrize("path", _files("irl") + _files("experts") + _files("common"), ids=_ids)
+def test_no_module_is_imported_by_a_string(path):
+    """importlib would hide an import from the checks above."""
+    assert "import_module" not in path.read_text(encoding="utf-8") and "__import__" not in path.read_text(
+        encoding="utf-8"
+    )
