@@ -92,10 +92,10 @@ def test_loop_recovers_the_expert_on_a_gridworld(method):
     mus = np.stack([it.mu for it in result.iterations[1:]])
     lam = mixture_weights(MU_EXPERT, mus)
     assert np.linalg.norm(MU_EXPERT - lam @ mus) <= 1e-2 + 1e-6
-    # Margins of max-margin never grow; every apprentice was trained on the weights the rule chose.
+    # Margins never grow: max-margin's t is the distance from mu_E to a hull that only grows, and
+    # projection's t = ||mu_E - mu_bar|| shrinks with each projection onto [mu_bar, mu_i].
     ts = [it.t for it in result.iterations[1:]] + [result.final_t]
-    if method == "max-margin":
-        assert all(b <= a + 1e-7 for a, b in zip(ts, ts[1:], strict=False))
+    assert len(ts) >= 3 and all(b <= a + 1e-7 for a, b in zip(ts, ts[1:], strict=False))
 
 
 def value(mu, w=TRUE_W):

@@ -108,7 +108,18 @@ def test_report_table_lists_every_policy(smoke_run):
     assert "stable-baselines3 2.9.2" in markdown and "[irl]" in markdown
 
 
-def test_rerun_is_a_no_op_and_an_irl_edit_reruns_only_what_follows(smoke_run, capsys):
+def _own_copy(smoke_run, tmp_path):
+    """A copy of the shared smoke run for a test that changes it, so every test passes alone and in any
+    order (a --set override is saved into the run's config.toml)."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    return run
+
+
+def test_rerun_is_a_no_op_and_an_irl_edit_reruns_only_what_follows(smoke_run, tmp_path, capsys):
+    smoke_run = _own_copy(smoke_run, tmp_path)
     capsys.readouterr()
     assert main(["pipeline", "--run-dir", str(smoke_run)]) == 0
     err = capsys.readouterr().err
@@ -139,7 +150,8 @@ def test_rerun_is_a_no_op_and_an_irl_edit_reruns_only_what_follows(smoke_run, ca
     assert {"irl/max-margin/history.json", "evaluation.json", "report/index.html"} <= changed
 
 
-def test_a_report_edit_redraws_from_every_evaluated_path_without_reevaluating(smoke_run, capsys):
+def test_a_report_edit_redraws_from_every_evaluated_path_without_reevaluating(smoke_run, tmp_path, capsys):
+    smoke_run = _own_copy(smoke_run, tmp_path)
     with np.load(smoke_run / "evaluation_paths.npz") as paths:
         assert paths["expert/achieved_goal"].shape == (16, 51, 3)  # every evaluation episode is kept
     evaluated = (smoke_run / "evaluation.json").stat().st_mtime_ns
@@ -168,7 +180,7 @@ def test_both_methods_share_the_first_apprentice_and_the_random_policys_mu(smoke
     first = {
         m: json.loads((smoke_run / f"irl/{m}/history.json").read_text()) for m in ("max-margin", "projection")
     }
-    # Other tests rerun learn on this run folder: whichever method ran last may have reused its own work.
+    assert first["max-margin"]["iterations"][1]["metrics"]["shared"] is False  # it ran first
     assert first["projection"]["iterations"][1]["metrics"]["shared"] is True
     assert first["projection"]["iterations"][0]["mu"] == first["max-margin"]["iterations"][0]["mu"]
     digests = {m: behaviour_digest(smoke_run / f"irl/{m}/iter_001/apprentice.zip") for m in first}
@@ -196,23 +208,28 @@ def test_a_forced_learn_redoes_the_shared_work_too(tmp_path):
         )
         == 0
     )
-    shared_before = sorted(p.name for p in (run / "irl" / "shared").glob("*/*"))
+
+    def shared_files():
+        return {
+            str(p.relative_to(run)): p.stat().st_mtime_ns for p in (run / "irl" / "shared").rglob("*.json")
+        }
+
+    before = shared_files()
+    assert len(before) == 3  # mu of the random policy, the first apprentice and its mu
     assert main(["learn", "--run-dir", str(run), "--method", "max-margin", "--force"]) == 0
     history = json.loads((run / "irl/max-margin/history.json").read_text())
     assert history["iterations"][1]["metrics"]["shared"] is False  # retrained, not taken from shared/
-    assert sorted(p.name for p in (run / "irl" / "shared").glob("*/*")) != [] and shared_before
+    after = shared_files()
+    assert set(after) == set(before) and all(after[f] > before[f] for f in before)  # every entry redone
 
 
 def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches_the_report(
     smoke_run, tmp_path, capsys
 ):
-    import shutil
-
     from irl.pipeline.rundir import TRUE_REWARD_AGENT
     from irl.pipeline.transfer import transfer_weights
 
-    run = tmp_path / "run"
-    shutil.copytree(smoke_run, run)
+    run = _own_copy(smoke_run, tmp_path)
     envs = 'transfer.envs=["PandaReach-v3", "PandaReachJoints-v3"]'
     tiny = ["--set", "transfer.timesteps=120", "--set", envs]
     assert main(["transfer", "--run-dir", str(run), *tiny]) == 0
