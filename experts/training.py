@@ -139,14 +139,26 @@ class _PeriodicCheckCallback(_Stopper):
         self.check = check
         self.scores: list[dict[str, float]] = []
         self.stopped = False
+        self._started, self._checking_s = time.perf_counter(), 0.0
+
+    def _on_training_start(self) -> None:
+        self._started, self._checking_s = time.perf_counter(), 0.0
 
     def _on_step(self) -> bool:
         if self.num_timesteps % self.check.every:
             return True
         start = time.perf_counter()
+        train_s = start - self._started - self._checking_s  # training so far, the checks left out
         score = float(self.check.score(self.model))
+        wall = time.perf_counter() - start
+        self._checking_s += wall
         self.scores.append(
-            {"timesteps": self.num_timesteps, "score": score, "wall_s": round(time.perf_counter() - start, 3)}
+            {
+                "timesteps": self.num_timesteps,
+                "score": score,
+                "wall_s": round(wall, 3),
+                "train_s": round(train_s, 3),
+            }
         )
         self.stopped = score >= self.check.target
         return not self.stopped
@@ -271,6 +283,7 @@ def train(
     horizon: int,
     seed: int,
     stream: Stream,
+    *,
     reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     progress_bar: bool | None = None,
     init_from: Path | None = None,
@@ -295,24 +308,13 @@ def train(
     the scores are in the metrics.
     """
     env = training_env(env_id, horizon, stream, seed, reward_fn, goal_ok)
-    model = build_model(settings, env, seed)
-    if init_from is not None:
-        start_from_policy(model, init_from)
-    assert isinstance(model, OffPolicyAlgorithm)
-    reused = 0
-    if replay is not None:
-        if reward_fn is None:
-            raise ValueError("replayed episodes need the learned reward_fn")
-        reused = add_episodes(model, replay, reward_fn)
-    # Set on every start: a saved model carries the value it was trained with, not this run's.
-    model.learning_starts = max(0, settings.learning_starts - reused)
-    if progress_bar is None:
-        progress_bar = sys.stderr.isatty()
+    model, reused = _prepared_model(settings, env, seed, init_from, replay, reward_fn)
     checker = None if check is None else _PeriodicCheckCallback(check)
     stops: list[BaseCallback] = [] if checker is None else [checker]
     if early_stop is not None:
         stops.append(_EarlyStopCallback(early_stop))
     start = time.perf_counter()
+    progress_bar = sys.stderr.isatty() if progress_bar is None else progress_bar
     model.learn(total_timesteps=settings.timesteps, progress_bar=progress_bar, callback=CallbackList(stops))
     wall = time.perf_counter() - start
     env.close()
@@ -329,6 +331,30 @@ def train(
         "train_wall_s": round(wall, 3),
         **({} if checker is None else {"checks": checker.scores}),
     }
+
+
+def _prepared_model(
+    settings: AgentSettings,
+    env: DummyVecEnv,
+    seed: int,
+    init_from: Path | None,
+    replay: Episodes | None,
+    reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
+) -> tuple[OffPolicyAlgorithm, int]:
+    """A new model, warm from ``init_from`` if given, its buffer started with ``replay``; with the
+    number of transitions replayed."""
+    model = build_model(settings, env, seed)
+    if init_from is not None:
+        start_from_policy(model, init_from)
+    assert isinstance(model, OffPolicyAlgorithm)
+    reused = 0
+    if replay is not None:
+        if reward_fn is None:
+            raise ValueError("replayed episodes need the learned reward_fn")
+        reused = add_episodes(model, replay, reward_fn)
+    # Set on every start: a saved model carries the value it was trained with, not this run's.
+    model.learning_starts = max(0, settings.learning_starts - reused)
+    return model, reused
 
 
 def load_model(path: Path, like: Any = None) -> BaseAlgorithm:

@@ -16,6 +16,7 @@ import os
 import shutil
 import tempfile
 import time
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -24,13 +25,14 @@ import numpy as np
 
 from common.files import read_json, write_json
 from experts.envs import make_base_env, make_env
-from experts.policies import Saved, SB3Policy
+from experts.episodes import Episodes
+from experts.policies import PolicySpec, Saved, SB3Policy
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
-from experts.training import build_model, save_model, training_env
+from experts.training import build_model, save_model, train, training_env
 from irl.config import Config
-from irl.maths.mixture import mixture_weights
-from irl.pipeline.evaluate import mixture_episodes
+from irl.maths.mixture import fit_mixture
+from irl.pipeline.expert import periodic_check
 from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history
 from irl.pipeline.records import require
@@ -141,37 +143,60 @@ def bench_rollouts(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any
     return result
 
 
+def mixture_episodes(
+    runner: RolloutRunner, policies: Sequence[PolicySpec], lam: np.ndarray, seeds: np.ndarray, rng: Any
+) -> Episodes:
+    """Run a mixture by rollouts (the benchmark checks its bar this way): each episode is played by
+    one component drawn with probability lam."""
+    choice = rng.choice(len(policies), size=len(seeds), p=lam)
+    parts, order = [], []
+    for j, policy in enumerate(policies):
+        mine = np.flatnonzero(choice == j)
+        if mine.size:
+            parts.append(runner.run(policy, seeds[mine]))
+            order.append(mine)
+    episodes = Episodes.concatenate(parts)
+    restore = np.argsort(np.concatenate(order))
+    return episodes.take(restore)
+
+
+#: The expert benchmark's bar: deterministic success on the check episodes.
+EXPERT_BAR = 0.95
+
+
 def bench_expert(config: Config, algo: str, sizes: BenchSizes, log: Log) -> dict[str, Any]:
-    """Train in chunks; after each, score deterministically; stop at the first success >= 0.95."""
+    """Train with the expert stage's periodic check (its bar :data:`EXPERT_BAR`); the env steps and
+    training seconds until the first check that meets it."""
     run = config.run
-    settings = agent_settings(dataclasses.replace(config.expert, algo=algo), config.expert.gamma)
-    model = build_model(
-        settings, training_env(run.env_id, run.horizon, Stream.EXPERT_TRAIN, run.seed), run.seed
+    expert = dataclasses.replace(
+        config.expert,
+        algo=algo,
+        timesteps=sizes.expert_max_steps,
+        check_every=sizes.expert_check_every,
+        check_episodes=sizes.check_episodes,
+        check_success=EXPERT_BAR,
     )
-    seeds = episode_seeds(Stream.EXPERT_EVAL, run.seed, sizes.check_episodes)
-    curve, train_s = [], 0.0
+    config = dataclasses.replace(config, expert=expert)
     with (
         tempfile.TemporaryDirectory() as tmp,
         RolloutRunner(run.env_id, run.horizon, workers=config.compute.workers) as runner,
     ):
-        while model.num_timesteps < sizes.expert_max_steps:
-            start = time.perf_counter()
-            model.learn(sizes.expert_check_every, reset_num_timesteps=False)
-            train_s += time.perf_counter() - start
-            save_model(model, Path(tmp) / "model.zip")
-            success = float(runner.run(Saved(Path(tmp) / "model.zip"), seeds).final_success.mean())
-            curve.append({"steps": model.num_timesteps, "train_s": round(train_s, 2), "success": success})
-            if success >= 0.95:
-                break
-    reached = curve[-1] if curve[-1]["success"] >= 0.95 else None
-    log(
-        f"bench expert {algo}: "
-        + (
-            f"0.95 at {reached['steps']} steps, {reached['train_s']:.1f} s"
-            if reached
-            else f"0.95 not reached in {sizes.expert_max_steps} steps"
+        check = periodic_check(config, runner, Path(tmp) / "model.zip")
+        _, metrics = train(
+            agent_settings(expert, expert.gamma),
+            run.env_id,
+            run.horizon,
+            run.seed,
+            Stream.EXPERT_TRAIN,
+            progress_bar=False,
+            check=check,
         )
-    )
+    curve = [
+        {"steps": c["timesteps"], "train_s": c["train_s"], "success": c["score"]} for c in metrics["checks"]
+    ]
+    reached = next((c for c in curve if c["success"] >= EXPERT_BAR), None)
+    outcome = f"at {reached['steps']} steps, {reached['train_s']:.1f} s" if reached else "not reached"
+    log(f"bench expert {algo}: {EXPERT_BAR} {outcome} (at most {sizes.expert_max_steps} steps)")
     return {
         "algo": algo,
         "reached": reached is not None,
@@ -226,8 +251,8 @@ def _first_mixture_meeting_bar(
             steps += it["metrics"]["timesteps"]
             wall += it["metrics"]["train_wall_s"] + (it["metrics"].get("mu_wall_s") or 0.0)
             mus = np.stack([a["mu"] for a in apprentices[:k]])
-            lam = mixture_weights(mu_expert, mus)
-            distance = float(np.linalg.norm(mu_expert - lam @ mus) / np.linalg.norm(mu_expert))
+            mixture = fit_mixture(mu_expert, mus)
+            lam, distance = mixture.lam, mixture.relative_distance
             if distance > QUALITY_DISTANCE:
                 continue  # no need to roll the mixture out
             specs = [Saved(paths.apprentice_model(method, a["index"])) for a in apprentices[:k]]
@@ -340,9 +365,11 @@ def _ratio(value: float | None) -> str:
     return "n/a" if value is None else f"{value:.2f}x"
 
 
-def format_table(results: dict[str, Any]) -> str:
-    r, irl = results["rollouts"], results["irl"]
-    rows = [
+Row = tuple[str, str, str, str]
+
+
+def _rollout_rows(r: dict[str, Any]) -> list[Row]:
+    return [
         (
             "rollouts (env steps/s)",
             f"{r['ceiling_steps_per_s']:.0f} raw env, random actions ({r['ceiling_processes']} processes)",
@@ -356,28 +383,35 @@ def format_table(results: dict[str, Any]) -> str:
             f"{r['speedup']:.2f}x",
         ),
     ]
-    for e in results["expert"]:
-        rows.append(
-            (
-                f"expert {e['algo']}: to success 0.95",
-                "",
-                f"{_fmt(e['steps_to_095'], 'd')} env steps, {_fmt(e['train_s_to_095'], '.1f')} s training",
-                "",
-            )
+
+
+def _expert_rows(experts: list[dict[str, Any]]) -> list[Row]:
+    return [
+        (
+            f"expert {e['algo']}: to success 0.95",
+            "",
+            f"{_fmt(e['steps_to_095'], 'd')} env steps, {_fmt(e['train_s_to_095'], '.1f')} s training",
+            "",
         )
+        for e in experts
+    ]
+
+
+def _irl_rows(irl: dict[str, Any], method: str, strategy: str) -> list[Row]:
     s, w = irl["from_scratch"], irl["project"]
+    rows: list[Row] = []
     for label, key, unit in (("env steps", "apprentice_env_steps", "d"), ("wall s", "wall_s", ".1f")):
         rows.append(
             (
-                f"IRL {results['method']}: {label} to the bar",
+                f"IRL {method}: {label} to the bar",
                 f"{_fmt(s['bar_met'] and s['bar_met'][key], unit)} from scratch",
-                f"{_fmt(w['bar_met'] and w['bar_met'][key], unit)} {results['strategy']}",
+                f"{_fmt(w['bar_met'] and w['bar_met'][key], unit)} {strategy}",
                 _ratio(irl.get("ratio_wall_to_bar" if key == "wall_s" else "ratio_env_steps_to_bar")),
             )
         )
     rows.append(
         (
-            f"IRL {results['method']}: whole loop (env steps)",
+            f"IRL {method}: whole loop (env steps)",
             f"{s['total_apprentice_env_steps']} ({s['iterations']} it, {s['stop_reason']})",
             f"{w['total_apprentice_env_steps']} ({w['iterations']} it, {w['stop_reason']})",
             f"{irl['ratio_total_env_steps']:.2f}x",
@@ -385,18 +419,33 @@ def format_table(results: dict[str, Any]) -> str:
     )
     rows.append(
         (
-            f"IRL {results['method']}: whole loop (wall s)",
+            f"IRL {method}: whole loop (wall s)",
             f"{s['total_wall_s']:.1f}",
             f"{w['total_wall_s']:.1f}",
             f"{irl['ratio_total_wall']:.2f}x",
         )
     )
-    pipeline = results["pipeline"]
+    return rows
+
+
+def _pipeline_rows(pipeline: dict[str, Any]) -> list[Row]:
+    rows: list[Row] = []
     for stage, cost in pipeline["stages"].items():
         share = cost["wall_s"] / pipeline["wall_s"]
         spent = f"{cost['wall_s']:.1f} s, {cost['env_steps']} env steps"
         rows.append((f"pipeline: {stage}", "", spent, f"{share:.0%}"))
     rows.append(("pipeline: all stages, one process", "", f"{pipeline['wall_s']:.1f} s", ""))
+    return rows
+
+
+def format_table(results: dict[str, Any]) -> str:
+    """The benchmark's results as an aligned text table: measure, baseline, project, ratio."""
+    rows = [
+        *_rollout_rows(results["rollouts"]),
+        *_expert_rows(results["expert"]),
+        *_irl_rows(results["irl"], results["method"], results["strategy"]),
+        *_pipeline_rows(results["pipeline"]),
+    ]
     header = ("measure", "baseline", "project", "ratio")
     widths = [max(len(str(row[i])) for row in [header, *rows]) for i in range(4)]
     lines = [" | ".join(str(c).ljust(widths[i]) for i, c in enumerate(row)) for row in [header, *rows]]

@@ -261,7 +261,8 @@ def _make_rule(stage: Stage) -> list[str]:
     redraws the stages that show its outputs."""
     var = _make_variable(stage)
     readers = [s for s in STAGES if stage.name in s.reads_if_present]
-    note = "" if stage.in_pipeline else "; not in run (minutes), redraws " + ", ".join(s.name for s in readers)
+    redraws = ", ".join(s.name for s in readers)
+    note = "" if stage.in_pipeline else f"; not in run (minutes), redraws {redraws}"
     lines = [f"## {stage.name:<9}: {stage.help}{note}"]
     if stage.in_pipeline:
         lines.append(f"{stage.name}: $({var})")

@@ -7,7 +7,8 @@ from experts.policies import Saved, Scripted, behaviour_digest
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
 from experts.training import AgentSettings, save_model, train
-from irl.pipeline.evaluate import mixture_episodes, mixture_of
+from irl.bench import mixture_episodes
+from irl.pipeline.evaluate import mixture_of
 from tests.conftest import TINY
 
 

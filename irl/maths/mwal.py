@@ -21,6 +21,7 @@ apprentices pi^(1..n), as in the paper.
 import numpy as np
 
 from irl.maths.checks import check_mus
+from irl.maths.mixture import fit_mixture
 
 
 def oriented(mu: np.ndarray, constant_mu: float) -> np.ndarray:
@@ -59,5 +60,5 @@ def mwal_weights(
     log_w = np.log(mwal_beta(2 * k, rounds)) * g.sum(axis=0)
     weights = np.exp(log_w - log_w.max())
     weights /= weights.sum()
-    mixture = mus[1:].mean(axis=0) if len(mus) > 1 else mus[0]
-    return weights[:k] - weights[k:], float(np.abs(mu_expert - mixture).max())
+    mixture = fit_mixture(mu_expert, mus[1:] if len(mus) > 1 else mus[:1], uniform=True)
+    return weights[:k] - weights[k:], float(np.abs(mu_expert - mixture.mu).max())

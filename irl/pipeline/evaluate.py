@@ -9,7 +9,7 @@ import numpy as np
 from common.errors import UserError
 from common.files import read_json, write_json, write_npz
 from experts.episodes import Episodes, load_episodes
-from experts.policies import Cloned, PolicySpec, Random, Saved, behaviour_digest
+from experts.policies import Cloned, Random, Saved, behaviour_digest
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, stream_rng
 from features import estimate_feature_expectations
@@ -24,28 +24,12 @@ from irl.pipeline.rundir import RunPaths
 from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, rollout_runner
 
 
-def mixture_episodes(
-    runner: RolloutRunner, policies: Sequence[PolicySpec], lam: np.ndarray, seeds: np.ndarray, rng: Any
-) -> Episodes:
-    """Run a mixture: each episode is played by one component drawn with probability lam."""
-    choice = rng.choice(len(policies), size=len(seeds), p=lam)
-    parts, order = [], []
-    for j, policy in enumerate(policies):
-        mine = np.flatnonzero(choice == j)
-        if mine.size:
-            parts.append(runner.run(policy, seeds[mine]))
-            order.append(mine)
-    episodes = Episodes.concatenate(parts)
-    restore = np.argsort(np.concatenate(order))
-    return episodes.take(restore)
-
-
 def mixture_of(components: Sequence[Episodes], lam: np.ndarray, rng: Any) -> Episodes:
     """The mixture's episodes from its components' own episodes on the same seeds, with no new rollout.
 
     Each episode is played by one component drawn with probability lam (the draws of
-    :func:`mixture_episodes`); a deterministic policy plays the same episode on the same seed, so that
-    episode is the component's own.
+    :func:`irl.bench.mixture_episodes`, which plays them); a deterministic policy plays the same
+    episode on the same seed, so that episode is the component's own.
     """
     choice = rng.choice(len(components), size=len(components[0]), p=lam)
     rows = np.arange(len(choice))

@@ -16,7 +16,7 @@ from common.files import to_json, write_if_changed, write_json
 from irl.config import Config
 from irl.maths.loop import LoopResult, run_irl
 from irl.maths.methods import UNIFORM_MIXTURE, Method
-from irl.maths.mixture import mixture_weights
+from irl.maths.mixture import fit_mixture
 from irl.maths.style import cosine_similarity, epic_distance, reference_states
 from irl.pipeline.apprentice_steps import ApprenticeSteps
 from irl.pipeline.history import iteration_to_json, load_history
@@ -87,11 +87,7 @@ def history_record(
     apprentices = [it for it in result.iterations if it.index >= 1]
     candidates = apprentices or list(result.iterations)
     uniform = method in UNIFORM_MIXTURE
-    if uniform:
-        lam = np.full(len(candidates), 1.0 / len(candidates))
-    else:
-        lam = mixture_weights(mu_expert, np.stack([it.mu for it in candidates]))
-    mu_mix = lam @ np.stack([it.mu for it in candidates])
+    mixture = fit_mixture(mu_expert, np.stack([it.mu for it in candidates]), uniform)
     noise_floor = float(expert["noise_floor"])
     return {
         "method": method,
@@ -123,10 +119,10 @@ def history_record(
         "mixture": {
             "over": "pi^(1..n): the apprentices only" + (", uniform" if uniform else ""),
             "indices": [it.index for it in candidates],
-            "lambda": lam.tolist(),
-            "mu": mu_mix.tolist(),
-            "distance_to_expert": float(np.linalg.norm(mu_expert - mu_mix)),
-            "relative_distance": float(np.linalg.norm(mu_expert - mu_mix) / np.linalg.norm(mu_expert)),
+            "lambda": mixture.lam.tolist(),
+            "mu": mixture.mu.tolist(),
+            "distance_to_expert": mixture.distance,
+            "relative_distance": mixture.relative_distance,
         },
         "apprentice_env_steps": int(sum(it.metrics.get("timesteps", 0) for it in apprentices)),
         "wall_s": round(wall, 3),

@@ -5,6 +5,7 @@ that need them, so a stage that only reads files (features, report) starts witho
 """
 
 import contextlib
+import dataclasses
 from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
@@ -23,23 +24,12 @@ if TYPE_CHECKING:
 
 
 def agent_settings(section: AgentConfig, gamma: float) -> "AgentSettings":
+    """The learner settings of an [expert] or [apprentice] section, with the run's one gamma."""
     from experts.training import AgentSettings
 
-    return AgentSettings(
-        algo=section.algo,
-        timesteps=section.timesteps,
-        learning_rate=section.learning_rate,
-        batch_size=section.batch_size,
-        tau=section.tau,
-        gamma=gamma,
-        net_arch=tuple(section.net_arch),
-        buffer_size=section.buffer_size,
-        learning_starts=section.learning_starts,
-        her_strategy=section.her_strategy,
-        her_k=section.her_k,
-        noise=section.noise,
-        noise_sigma=section.noise_sigma,
-    )
+    keys = {f.name for f in dataclasses.fields(AgentSettings)} - {"gamma", "net_arch"}
+    values = {key: getattr(section, key) for key in keys}
+    return AgentSettings(**values, gamma=gamma, net_arch=tuple(section.net_arch))
 
 
 def feature_map_of(config: Config) -> FeatureMap:
