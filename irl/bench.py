@@ -37,6 +37,7 @@ from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history
 from irl.pipeline.records import require
 from irl.pipeline.rundir import RunPaths
+from irl.pipeline.schemas import HistoryRecord
 from irl.pipeline.wiring import agent_settings
 from irl.runner import load_run, needed, prepare_run, run_pipeline, run_stage, stage_status
 from irl.stages import BY_NAME
@@ -239,23 +240,23 @@ def _strategy_run(source: RunPaths, target: Path, overrides: list[str]) -> tuple
 
 
 def _first_mixture_meeting_bar(
-    cfg: Config, paths: RunPaths, method: str, history: dict[str, Any], sizes: BenchSizes
+    cfg: Config, paths: RunPaths, method: str, history: HistoryRecord, sizes: BenchSizes
 ) -> dict[str, Any] | None:
     """The first k whose mixture of apprentices 1..k meets the bar, with the steps and seconds spent."""
-    mu_expert = np.asarray(history["mu_expert"])
-    apprentices = history["iterations"][1:]
+    mu_expert = np.asarray(history.mu_expert)
+    apprentices = history.apprentices
     seeds = episode_seeds(Stream.EVALUATION, cfg.run.seed, sizes.check_episodes)
     steps = wall = 0.0
     with RolloutRunner(cfg.run.env_id, cfg.run.horizon, workers=cfg.compute.workers) as runner:
         for k, it in enumerate(apprentices, start=1):
-            steps += it["metrics"]["timesteps"]
-            wall += it["metrics"]["train_wall_s"] + (it["metrics"].get("mu_wall_s") or 0.0)
-            mus = np.stack([a["mu"] for a in apprentices[:k]])
+            steps += it.metrics["timesteps"]
+            wall += it.metrics["train_wall_s"] + (it.metrics.get("mu_wall_s") or 0.0)
+            mus = np.stack([a.mu for a in apprentices[:k]])
             mixture = fit_mixture(mu_expert, mus)
             lam, distance = mixture.lam, mixture.relative_distance
             if distance > QUALITY_DISTANCE:
                 continue  # no need to roll the mixture out
-            specs = [Saved(paths.apprentice_model(method, a["index"])) for a in apprentices[:k]]
+            specs = [Saved(paths.apprentice_model(method, a.index)) for a in apprentices[:k]]
             rng = np.random.default_rng([cfg.run.seed, k])
             success = float(mixture_episodes(runner, specs, lam, seeds, rng).final_success.mean())
             if success >= QUALITY_SUCCESS:
@@ -283,14 +284,14 @@ def bench_irl(config: Config, paths: RunPaths, method: str, sizes: BenchSizes, l
             met = _first_mixture_meeting_bar(cfg, run_paths, method, history, sizes)
             results[name] = {
                 "bar_met": met,
-                "iterations": len(history["iterations"]) - 1,
-                "stop_reason": history["stop_reason"],
-                "total_apprentice_env_steps": history["apprentice_env_steps"],
+                "iterations": len(history.apprentices),
+                "stop_reason": history.stop_reason,
+                "total_apprentice_env_steps": history.apprentice_env_steps,
                 "total_wall_s": round(loop_s, 2),
             }
             log(
-                f"bench irl {name}: bar met {met}, loop {history['stop_reason']} after "
-                f"{results[name]['iterations']} apprentice(s), {history['apprentice_env_steps']} env steps, "
+                f"bench irl {name}: bar met {met}, loop {history.stop_reason} after "
+                f"{results[name]['iterations']} apprentice(s), {history.apprentice_env_steps} env steps, "
                 f"{loop_s:.0f} s"
             )
     scratch, project = results["from_scratch"], results["project"]

@@ -24,7 +24,7 @@ from common.lock import folder_lock
 from irl.config import load_config
 from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log
-from irl.pipeline.records import load_evaluation
+from irl.pipeline.records import load_evaluation, load_expert_metrics
 from irl.pipeline.rundir import RunPaths
 from irl.runner import load_run, prepare_run, run_stage, stage_status
 from irl.stages import sweep_parts
@@ -216,14 +216,14 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
         return record
     paths = RunPaths(folder)
     evaluation = load_evaluation(paths.evaluation)
-    expert = read_json(paths.expert_metrics, "expert metrics", "expert")
+    expert = load_expert_metrics(paths)
     summary = read_json(paths.irl_summary, "IRL summary", "learn")
     record["policies"] = {
         name: {
             **{k: entry[k] for k in ("success_rate", "normalised_mean_return")},
             **({"violation_rate": entry["style"]["violation_rate"]} if "style" in entry else {}),
         }
-        for name, entry in evaluation["policies"].items()
+        for name, entry in evaluation.policies.items()
         if entry["kind"] in ("expert", "random", "task-only", "mixture")
     }
     record["methods"] = {
@@ -234,9 +234,7 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
         }
         for m, s in summary.items()
     }
-    record["env_steps"] = int(expert.get("timesteps", 0)) + sum(
-        s["apprentice_env_steps"] for s in summary.values()
-    )
+    record["env_steps"] = expert.timesteps + sum(s["apprentice_env_steps"] for s in summary.values())
     return record
 
 

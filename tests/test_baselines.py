@@ -1,5 +1,6 @@
 """The report's baselines and transfer section, from hand-written evaluation and transfer records."""
 
+from irl.pipeline.schemas import EvaluationRecord, TransferResults
 from irl.report.baselines import BC_CANNOT_ACT, baseline_finding, baseline_rows
 
 
@@ -8,22 +9,29 @@ def _entry(success: float, violation: float, **extra) -> dict:
     return {"success_rate": success, "success_ci95": [success - 0.05, success], "style": style, **extra}
 
 
-EVALUATION = {
-    "style": "avoid",
-    "policies": {
+EVALUATION = EvaluationRecord(
+    episodes=200,
+    seed=0,
+    mu_expert_demos=[],
+    components=[],
+    style="avoid",
+    policies={
         "expert": _entry(1.0, 0.01, train_env_steps=0),
         "bc": _entry(0.99, 0.07, kind="bc", train_epochs=181, train_wall_s=2.1),
         "max-margin/mixture": _entry(0.95, 0.12, train_env_steps=29000),
     },
-}
-TRANSFER = {
-    "envs": ["PandaReach-v3", "PandaReachJoints-v3"],
-    "agents": [
+    wall_s=0.0,
+)
+TRANSFER = TransferResults(
+    envs=["PandaReach-v3", "PandaReachJoints-v3"],
+    timesteps=30000,
+    reward="mean",
+    agents=(
         {**_entry(0.98, 0.13), "method": "max-margin", "env_id": "PandaReach-v3", "timesteps": 30000},
         {**_entry(0.69, 0.01), "method": "true-reward", "env_id": "PandaReach-v3", "timesteps": 30000},
         {**_entry(0.40, 0.20), "method": "max-margin", "env_id": "PandaReachJoints-v3", "timesteps": 30000},
-    ],
-}
+    ),
+)
 
 
 def test_rows_name_the_yardstick_and_say_why_bc_has_no_numbers_in_joint_control():

@@ -226,6 +226,7 @@ def test_a_forced_learn_redoes_the_shared_work_too(tmp_path):
 def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches_the_report(
     smoke_run, tmp_path, capsys
 ):
+    from irl.pipeline.history import load_history
     from irl.pipeline.rundir import TRUE_REWARD_AGENT
     from irl.pipeline.transfer import transfer_weights
 
@@ -241,9 +242,9 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
         assert agents[TRUE_REWARD_AGENT, env]["w"] == [1.0, 0.0, 0.0, 0.0]
         assert agents[TRUE_REWARD_AGENT, env]["from_apprentices"] == []
     for (method, _), agent in ((k, a) for k, a in agents.items() if k[0] != TRUE_REWARD_AGENT):
-        history = json.loads((run / f"irl/{method}/history.json").read_text())
+        history = load_history(run / f"irl/{method}/history.json", method)
         indices, w = transfer_weights(history, "mean")
-        every_apprentice = [it["index"] for it in history["iterations"][1:]]
+        every_apprentice = [it.index for it in history.apprentices]
         assert agent["from_apprentices"] == indices == every_apprentice and agent["timesteps"] == 120
         assert agent["reused_transitions"] == 0  # from scratch: no buffer, no warm start
         assert agent["w"] == pytest.approx((w / np.linalg.norm(w)).tolist())
@@ -269,17 +270,52 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
     ] * 3
 
 
+def _history(ws, lam):
+    """A history.json record with the given apprentices' w's and mixture weights (the rest filler)."""
+    from common.records import from_json_data
+    from irl.pipeline.schemas import HistoryRecord
+
+    iterations = [
+        {"index": i, "w": w, "t": None, "mu": [], "mu_stderr": [], "metrics": {}} for i, w in enumerate(ws)
+    ]
+    iterations = [{**it, "distance_to_expert": 0.0} for it in iterations]
+    mixture = {
+        "over": "",
+        "indices": list(range(1, len(ws))),
+        "lambda": lam,
+        "mu": [],
+        "distance_to_expert": 0.0,
+    }
+    filler = dict.fromkeys(("method", "feature_map", "final_t_over", "stop_reason"), "")
+    filler |= dict.fromkeys(
+        ("gamma", "horizon", "epsilon", "noise_floor", "final_t", "apprentice_env_steps", "wall_s"), 0
+    )
+    filler |= {
+        "components": [],
+        "mu_expert": [],
+        "mu_expert_stderr": [],
+        "final_w": [],
+        "final_t_below_noise_floor": False,
+    }
+    data = {
+        "schema_version": 1,
+        **filler,
+        "iterations": iterations,
+        "mixture": {**mixture, "relative_distance": 0.0},
+    }
+    return from_json_data(HistoryRecord, data, "test")
+
+
 def test_transfer_weights_by_each_rule():
     from irl.pipeline.transfer import transfer_weights
 
-    iterations = [{"index": 0, "w": None}, {"index": 1, "w": [3.0, 0.0]}, {"index": 2, "w": [0.0, -1.0]}]
-    iterations.append({"index": 3, "w": [0.0, 2.0]})
-    history = {"iterations": iterations, "mixture": {"indices": [1, 2, 3], "lambda": [0.2, 0.5, 0.3]}}
+    ws = [None, [3.0, 0.0], [0.0, -1.0], [0.0, 2.0]]
+    history = _history(ws, [0.2, 0.5, 0.3])
     assert transfer_weights(history, "largest-lambda")[0] == [2]
     assert transfer_weights(history, "last")[0] == [3]
     indices, w = transfer_weights(history, "mean")  # of the unit w's
     assert indices == [1, 2, 3] and w == pytest.approx([1 / 3, 0.0])
-    history["mixture"]["lambda"] = [1 / 3, 1 / 3, 1 / 3]  # MWAL's uniform mixture: the later apprentice
+    history = _history(ws, [1 / 3, 1 / 3, 1 / 3])  # MWAL's uniform mixture: the later apprentice
     assert transfer_weights(history, "largest-lambda")[0] == [3]
 
 

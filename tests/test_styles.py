@@ -253,7 +253,7 @@ def test_an_impossible_goal_filter_is_a_user_error():
 def test_a_trained_style_expert_learns_r_star_and_her_relabels_with_it(true_reward_calls):
     from experts.training import AgentSettings, train
     from irl.config import load_config
-    from irl.pipeline.expert import true_reward
+    from irl.pipeline.wiring import true_reward
     from tests.conftest import CONFIGS
 
     config = load_config(CONFIGS / "smoke_avoid.toml")

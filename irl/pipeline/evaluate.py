@@ -7,7 +7,8 @@ from typing import Any
 import numpy as np
 
 from common.errors import UserError
-from common.files import read_json, write_json, write_npz
+from common.files import read_json, write_npz
+from common.records import write_record
 from experts.episodes import Episodes, load_episodes
 from experts.policies import Cloned, Random, Saved, behaviour_digest
 from experts.rollouts import RolloutRunner
@@ -19,8 +20,9 @@ from irl.maths.style import summarise_style
 from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history
 from irl.pipeline.job import StageJob
-from irl.pipeline.records import load_expert_features
+from irl.pipeline.records import load_expert_features, load_expert_metrics
 from irl.pipeline.rundir import RunPaths
+from irl.pipeline.schemas import EvaluationRecord
 from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, rollout_runner
 
 
@@ -122,12 +124,12 @@ def _score_method(
     played: dict[int, Episodes] = {}
     steps: dict[int, int] = {}
     lineage_steps: dict[int, int] = {}
-    for it in history["iterations"][1:]:
-        index = it["index"]
+    for it in history.apprentices:
+        index = it.index
         policies[index] = Saved(paths.apprentice_model(method, index))
-        steps[index] = it["metrics"].get("timesteps", 0)
+        steps[index] = it.metrics.get("timesteps", 0)
         # A warm-started apprentice also embodies the training of the one it started from.
-        lineage_steps[index] = steps[index] + lineage_steps.get(it["metrics"].get("warm_start_from"), 0)
+        lineage_steps[index] = steps[index] + lineage_steps.get(it.metrics.get("warm_start_from", -1), 0)
         played[index] = board.rollouts(runner, policies[index], seeds)
         board.add(
             f"{method}/apprentice_{index}",
@@ -136,15 +138,15 @@ def _score_method(
             lineage_steps[index],
             method=method,
             iteration=index,
-            t=it["t"],
+            t=it.t,
         )
-    mixture = history["mixture"]
-    if not all(i in policies for i in mixture["indices"]):
+    mixture = history.mixture
+    if not all(i in policies for i in mixture.indices):
         raise UserError(f"{paths.history(method)}: its mixture names policies without a model; rerun learn")
-    lam = np.asarray(mixture["lambda"])
+    lam = np.asarray(mixture.lam)
     methods = list(config.irl.methods)
     rng = stream_rng(Stream.EVALUATION, config.run.seed, salt=1 + methods.index(method))
-    episodes = mixture_of([played[i] for i in mixture["indices"]], lam, rng)
+    episodes = mixture_of([played[i] for i in mixture.indices], lam, rng)
     board.add(
         f"{method}/mixture",
         "mixture",
@@ -152,7 +154,7 @@ def _score_method(
         sum(steps.values()),
         method=method,
         lam=lam.tolist(),
-        indices=mixture["indices"],
+        indices=mixture.indices,
     )
 
 
@@ -175,7 +177,7 @@ def run_evaluate(job: StageJob) -> None:
     run = config.run
     mu_expert = np.asarray(load_expert_features(config, paths)["mu"])
     feature_map = feature_map_of(config)
-    expert_metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
+    expert_metrics = load_expert_metrics(paths)
     bc = read_json(paths.bc_metrics, "behaviour-cloning metrics", "bc")
     seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
     board = Scoreboard(config, mu_expert, log)
@@ -183,7 +185,7 @@ def run_evaluate(job: StageJob) -> None:
         expert_episodes = _stored_expert_episodes(paths, seeds)
         if expert_episodes is None:
             expert_episodes = runner.run(expert_policy(config, paths), seeds)
-        board.add("expert", "expert", expert_episodes, expert_metrics.get("timesteps", 0))
+        board.add("expert", "expert", expert_episodes, expert_metrics.timesteps)
         board.add("random", "random", runner.run(Random((run.seed, Stream.EVALUATION)), seeds), 0)
         cost = {"train_epochs": bc["epochs"], "train_wall_s": bc["wall_s"]}  # no env step: a regression
         board.add("bc", "bc", runner.run(Cloned(paths.bc_policy), seeds), 0, **cost)
@@ -195,16 +197,14 @@ def run_evaluate(job: StageJob) -> None:
             _score_method(board, runner, config, paths, method, seeds)
     board.add_normalised_scores()
     write_npz(paths.evaluation_paths, board.paths)
-    write_json(
-        paths.evaluation,
-        {
-            "episodes": config.evaluate.episodes,
-            "seed": run.seed,
-            "mu_expert_demos": mu_expert.tolist(),
-            "components": list(feature_map.component_names),
-            "style": config.run_style.name,
-            "policies": board.scores,
-            "wall_s": round(time.perf_counter() - start, 3),
-        },
+    evaluation = EvaluationRecord(
+        episodes=config.evaluate.episodes,
+        seed=run.seed,
+        mu_expert_demos=mu_expert.tolist(),
+        components=list(feature_map.component_names),
+        style=config.run_style.name,
+        policies=board.scores,
+        wall_s=round(time.perf_counter() - start, 3),
     )
+    write_record(paths.evaluation, evaluation)
     log(f"evaluate: {len(board.scores)} policies -> {paths.evaluation}")

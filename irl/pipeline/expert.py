@@ -5,28 +5,18 @@ import time
 from pathlib import Path
 from typing import Any
 
-from common.files import write_json
+from common.records import write_record
 from experts.episodes import save_episodes
 from experts.policies import PolicySpec, Saved, Scripted
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
 from experts.training import PeriodicCheck, save_model, train
-from features import LinearReward
 from irl.config import Config
 from irl.maths.stats import summarise_true_task
 from irl.maths.style import summarise_style
 from irl.pipeline.job import StageJob
-from irl.pipeline.wiring import agent_settings, feature_map_of, rollout_runner
-
-
-def true_reward(config: Config) -> LinearReward | None:
-    """The style expert's reward r* = w* . phi + c (None without a style: the env's own reward)."""
-    style = config.run_style
-    if not style.active:
-        return None
-    feature_map = feature_map_of(config)
-    w_star, c = style.true_weights(feature_map.dim - 1)
-    return LinearReward(feature_map, w_star, -c)
+from irl.pipeline.schemas import ExpertMetrics
+from irl.pipeline.wiring import agent_settings, rollout_runner, true_reward
 
 
 def periodic_check(config: Config, runner: RolloutRunner, scratch: Path) -> PeriodicCheck | None:
@@ -86,23 +76,28 @@ def run_expert(job: StageJob) -> None:
             "w_star": reward.w.tolist(),
             "c_star": -reward.offset,
         }
-    metrics = {
-        **train_metrics,
+    metrics = ExpertMetrics(
+        algo=train_metrics["algo"],
+        timesteps=train_metrics["timesteps"],
+        training=train_metrics,
+        wall_s=round(time.perf_counter() - start, 3),
+        success_rate=summary["success_rate"],
+        success_ci95=summary["success_ci95"],
+        mean_return=summary["mean_return"],
+        return_ci95=summary["return_ci95"],
+        eval_episodes=summary["episodes"],
+        seed=run.seed,
+        env_id=run.env_id,
+        horizon=run.horizon,
         **style_entry,
-        "wall_s": round(time.perf_counter() - start, 3),
-        **{k: v for k, v in summary.items() if k != "episodes"},
-        "eval_episodes": summary["episodes"],
-        "seed": run.seed,
-        "env_id": run.env_id,
-        "horizon": run.horizon,
-    }
-    write_json(paths.expert_metrics, metrics)
+    )
+    write_record(paths.expert_metrics, metrics)
     kept = (
-        "" if not style_entry else f", {style.name} violated in {style_entry['style']['violation_rate']:.1%}"
+        "" if metrics.style is None else f", {style.name} violated in {metrics.style['violation_rate']:.1%}"
     )
     log(
-        f"expert: {metrics['algo']} success {metrics['success_rate']:.3f} "
+        f"expert: {metrics.algo} success {metrics.success_rate:.3f} "
         f"(95% CI {summary['success_ci95'][0]:.3f}-{summary['success_ci95'][1]:.3f}) over "
-        f"{summary['episodes']} episodes, mean return {metrics['mean_return']:.2f}{kept}, "
-        f"{metrics['wall_s']:.0f} s"
+        f"{summary['episodes']} episodes, mean return {metrics.mean_return:.2f}{kept}, "
+        f"{metrics.wall_s:.0f} s"
     )

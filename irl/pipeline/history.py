@@ -9,7 +9,9 @@ import numpy as np
 
 from common.errors import UserError
 from common.files import publish_folder, read_json, write_json
+from common.records import read_record_file
 from irl.maths.iteration import Iteration
+from irl.pipeline.schemas import HistoryRecord
 
 ITERATION_DIR = re.compile(r"iter_(\d{3})")
 
@@ -73,22 +75,11 @@ def _load_iteration(folder: Path, index: int, k: int) -> Iteration:
     return Iteration(index=index, w=w, t=t, mu=mu, mu_stderr=stderr, metrics=metrics)
 
 
-def load_history(path: Path, method: str) -> dict[str, Any]:
+def load_history(path: Path, method: str) -> HistoryRecord:
     """Read ``history.json`` and check it belongs to ``method`` with iterations in order."""
-    history = read_json(path, "IRL history", f"learn --method {method}")
-    try:
-        if history["method"] != method:
-            raise UserError(
-                f"{path} is the history of {history['method']!r}, expected {method!r}; rerun learn"
-            )
-        indices = [it["index"] for it in history["iterations"]]
-        if indices != list(range(len(indices))):
-            raise UserError(f"{path}: iterations are not numbered 0, 1, 2, ...; rerun `irl learn --force`")
-        mixture = history["mixture"]
-        if not (isinstance(mixture["lambda"], list) and isinstance(mixture["indices"], list)):
-            raise TypeError("mixture")
-    except (KeyError, TypeError) as exc:
-        raise UserError(
-            f"{path} lacks {exc} or is malformed; rerun `irl learn --method {method} --force`"
-        ) from None
+    history = read_record_file(HistoryRecord, path, "IRL history", f"learn --method {method}")
+    if history.method != method:
+        raise UserError(f"{path} is the history of {history.method!r}, expected {method!r}; rerun learn")
+    if [it.index for it in history.iterations] != list(range(len(history.iterations))):
+        raise UserError(f"{path}: iterations are not numbered 0, 1, 2, ...; rerun `irl learn --force`")
     return history

@@ -12,7 +12,8 @@ from typing import Any, cast
 
 import numpy as np
 
-from common.files import to_json, write_if_changed, write_json
+from common.files import to_json, write_if_changed
+from common.records import write_record
 from irl.config import Config
 from irl.maths.loop import LoopResult, run_irl
 from irl.maths.methods import UNIFORM_MIXTURE, Method
@@ -24,8 +25,9 @@ from irl.pipeline.iteration_store import IterationStore
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import load_expert_features
 from irl.pipeline.rundir import RunPaths
+from irl.pipeline.schemas import HistoryRecord, IterationRecord, MixtureRecord
 from irl.pipeline.shared_work import SharedWork
-from irl.pipeline.wiring import feature_map_of
+from irl.pipeline.wiring import feature_map_of, true_weights
 
 
 def run_learn(job: StageJob) -> None:
@@ -64,9 +66,9 @@ def run_learn(job: StageJob) -> None:
             constant_mu=1.0 - config.features.gamma**config.run.horizon,
         )
     record = history_record(method, config, expert, result, time.perf_counter() - start)
-    write_json(paths.history(method), record)
-    caveat = " (below the noise floor {:.4f} of mu_E)".format(record["noise_floor"])
-    caveat = caveat if record["final_t_below_noise_floor"] else ""
+    write_record(paths.history(method), record)
+    caveat = f" (below the noise floor {record.noise_floor:.4f} of mu_E)"
+    caveat = caveat if record.final_t_below_noise_floor else ""
     outcome = f"{result.stop_reason} with t = {result.final_t:.4f}{caveat}"
     log(f"learn {method}: {outcome} -> {paths.history(method)}")
     write_irl_summary(config, paths)
@@ -74,7 +76,7 @@ def run_learn(job: StageJob) -> None:
 
 def history_record(
     method: str, config: Config, expert: dict[str, Any], result: LoopResult, wall: float
-) -> dict:
+) -> HistoryRecord:
     """``history.json``: every iteration, the final margin, and the mixture of the apprentices.
 
     The margin t is measured against all policies found, the random pi^(0) included (max-margin: the
@@ -89,44 +91,45 @@ def history_record(
     uniform = method in UNIFORM_MIXTURE
     mixture = fit_mixture(mu_expert, np.stack([it.mu for it in candidates]), uniform)
     noise_floor = float(expert["noise_floor"])
-    return {
-        "method": method,
-        "feature_map": expert["feature_map"],
-        "components": expert["components"],
-        "gamma": config.features.gamma,
-        "horizon": config.run.horizon,
-        "epsilon": config.irl.epsilon,
-        "mu_expert": expert["mu"],
-        "mu_expert_stderr": expert["stderr"],
-        "noise_floor": noise_floor,
-        "iterations": [
-            {
-                **iteration_to_json(it),
-                "distance_to_expert": float(np.linalg.norm(mu_expert - it.mu)),
-                **({} if compare is None or it.w is None else {"reward_vs_true": compare(it.w)}),
-            }
-            for it in result.iterations
-        ],
-        "final_t": result.final_t,
-        "final_t_over": (
+    iterations = tuple(
+        IterationRecord(
+            **iteration_to_json(it),
+            distance_to_expert=float(np.linalg.norm(mu_expert - it.mu)),
+            reward_vs_true=None if compare is None or it.w is None else compare(it.w),
+        )
+        for it in result.iterations
+    )
+    return HistoryRecord(
+        method=method,
+        feature_map=expert["feature_map"],
+        components=expert["components"],
+        gamma=config.features.gamma,
+        horizon=config.run.horizon,
+        epsilon=config.irl.epsilon,
+        mu_expert=expert["mu"],
+        mu_expert_stderr=expert["stderr"],
+        noise_floor=noise_floor,
+        iterations=iterations,
+        final_t=result.final_t,
+        final_t_over=(
             "the uniform mixture of the apprentices, in the max norm"
             if uniform
             else "pi^(0..n): the random policy and every apprentice"
         ),
-        "final_w": result.final_w.tolist(),
-        "stop_reason": result.stop_reason,
-        "final_t_below_noise_floor": bool(result.final_t <= noise_floor),
-        "mixture": {
-            "over": "pi^(1..n): the apprentices only" + (", uniform" if uniform else ""),
-            "indices": [it.index for it in candidates],
-            "lambda": mixture.lam.tolist(),
-            "mu": mixture.mu.tolist(),
-            "distance_to_expert": mixture.distance,
-            "relative_distance": mixture.relative_distance,
-        },
-        "apprentice_env_steps": int(sum(it.metrics.get("timesteps", 0) for it in apprentices)),
-        "wall_s": round(wall, 3),
-    }
+        final_w=result.final_w.tolist(),
+        stop_reason=result.stop_reason,
+        final_t_below_noise_floor=bool(result.final_t <= noise_floor),
+        mixture=MixtureRecord(
+            over="pi^(1..n): the apprentices only" + (", uniform" if uniform else ""),
+            indices=[it.index for it in candidates],
+            lam=mixture.lam.tolist(),
+            mu=mixture.mu.tolist(),
+            distance_to_expert=mixture.distance,
+            relative_distance=mixture.relative_distance,
+        ),
+        apprentice_env_steps=int(sum(it.metrics.get("timesteps", 0) for it in apprentices)),
+        wall_s=round(wall, 3),
+    )
 
 
 def reward_comparison(config: Config) -> Callable[[np.ndarray], dict[str, float]] | None:
@@ -135,7 +138,7 @@ def reward_comparison(config: Config) -> Callable[[np.ndarray], dict[str, float]
     if not style.active:
         return None
     feature_map = feature_map_of(config)
-    w_star, _ = style.true_weights(feature_map.dim - 1)
+    w_star, _ = true_weights(config)
     phi = feature_map(*reference_states(style))
 
     def compare(w: np.ndarray) -> dict[str, float]:
@@ -153,12 +156,12 @@ def write_irl_summary(config: Config, paths: RunPaths) -> None:
     for method in methods:
         h = load_history(paths.history(method), method)
         summary[method] = {
-            "apprentices": len(h["iterations"]) - 1,
-            "final_t": h["final_t"],
-            "stop_reason": h["stop_reason"],
-            "mixture_lambda": h["mixture"]["lambda"],
-            "mixture_relative_distance": h["mixture"]["relative_distance"],
-            "apprentice_env_steps": h["apprentice_env_steps"],
-            "wall_s": h["wall_s"],
+            "apprentices": len(h.apprentices),
+            "final_t": h.final_t,
+            "stop_reason": h.stop_reason,
+            "mixture_lambda": h.mixture.lam,
+            "mixture_relative_distance": h.mixture.relative_distance,
+            "apprentice_env_steps": h.apprentice_env_steps,
+            "wall_s": h.wall_s,
         }
     write_if_changed(paths.irl_summary, to_json(summary))

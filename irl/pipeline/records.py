@@ -7,8 +7,10 @@ import numpy as np
 
 from common.errors import UserError
 from common.files import read_json
+from common.records import read_record_file
 from irl.config import Config
 from irl.pipeline.rundir import RunPaths
+from irl.pipeline.schemas import EvaluationRecord, ExpertMetrics, TransferResults
 from irl.pipeline.wiring import feature_map_of
 
 
@@ -40,8 +42,19 @@ def load_expert_features(config: Config, paths: RunPaths) -> dict[str, Any]:
     return data
 
 
-def load_evaluation(path: Path) -> dict[str, Any]:
-    data = read_json(path, "evaluation", "evaluate")
-    if not isinstance(data, dict) or "policies" not in data or "expert" not in data["policies"]:
+def load_evaluation(path: Path) -> EvaluationRecord:
+    evaluation = read_record_file(EvaluationRecord, path, "evaluation", "evaluate")
+    if "expert" not in evaluation.policies:
         raise UserError(f"{path} is not an evaluation file; rerun `irl evaluate --force`")
-    return data
+    return evaluation
+
+
+def load_expert_metrics(paths: RunPaths) -> ExpertMetrics:
+    return read_record_file(ExpertMetrics, paths.expert_metrics, "expert metrics", "expert")
+
+
+def load_transfer_results(paths: RunPaths) -> TransferResults | None:
+    """``transfer/results.json`` once ``irl transfer`` has run, else None."""
+    if not paths.transfer_results.is_file():
+        return None
+    return read_record_file(TransferResults, paths.transfer_results, "transfer results", "transfer")

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from common.files import content_key, read_json, staged_folder, write_json
+from common.records import write_record
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, transfer_seed
 from features import LinearReward
@@ -37,30 +38,27 @@ from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history
 from irl.pipeline.job import StageJob
 from irl.pipeline.rundir import TRUE_REWARD_AGENT, RunPaths
-from irl.pipeline.wiring import agent_settings, feature_map_of, rollout_runner
+from irl.pipeline.schemas import HistoryRecord, TransferResults
+from irl.pipeline.wiring import agent_settings, feature_map_of, rollout_runner, true_weights
 
 
-def transfer_weights(history: dict[str, Any], rule: str) -> tuple[list[int], np.ndarray]:
+def transfer_weights(history: HistoryRecord, rule: str) -> tuple[list[int], np.ndarray]:
     """(the apprentices whose w it comes from, w) by ``rule``: "mean", "largest-lambda" or "last"."""
-    trained = {it["index"]: np.asarray(it["w"], dtype=np.float64) for it in history["iterations"][1:]}
+    trained = {it.index: np.asarray(it.w, dtype=np.float64) for it in history.apprentices}
     if rule == "mean":
         return list(trained), np.mean([w / np.linalg.norm(w) for w in trained.values()], axis=0)
     if rule == "last":
         index = max(trained)
     else:
-        mixture = history["mixture"]
-        weights = dict(zip(mixture["indices"], np.round(mixture["lambda"], 9), strict=True))
+        mixture = history.mixture
+        weights = dict(zip(mixture.indices, np.round(mixture.lam, 9), strict=True))
         index = max(weights, key=lambda i: (weights[i], i))
     return [index], trained[index]
 
 
 def true_reward_weights(config: Config) -> np.ndarray:
-    """w of the true reward over the run's feature map: success - 1 is the task's sparse reward
-    (``phi[0]`` is the success indicator), and a style adds its cost on its feature (w*)."""
-    dim = feature_map_of(config).dim
-    if config.run_style.active:
-        return config.run_style.true_weights(dim - 1)[0]
-    return np.eye(dim)[0]
+    """w* of the run's true reward (:func:`~irl.pipeline.wiring.true_weights`): the yardstick's w."""
+    return true_weights(config)[0]
 
 
 def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
@@ -155,13 +153,11 @@ def run_transfer(job: StageJob) -> None:
             for method, (indices, w) in rewards.items():
                 result = _train_and_score(config, paths, method, w, runner, log)
                 agents.append({**result, "from_apprentices": indices})
-    write_json(
-        paths.transfer_results,
-        {
-            "envs": list(config.transfer.envs),
-            "timesteps": config.transfer.timesteps,
-            "reward": config.transfer.reward,
-            "agents": agents,
-        },
+    results = TransferResults(
+        envs=list(config.transfer.envs),
+        timesteps=config.transfer.timesteps,
+        reward=config.transfer.reward,
+        agents=tuple(agents),
     )
+    write_record(paths.transfer_results, results)
     log(f"transfer: {len(agents)} agents -> {paths.transfer_results}")

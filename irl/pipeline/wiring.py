@@ -11,9 +11,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from common.files import read_json
 from experts.episodes import Episodes
-from features import FeatureMap, get_feature_map
+from features import FeatureMap, LinearReward, get_feature_map
 from irl.config import AgentConfig, Config
 from irl.pipeline.rundir import RunPaths
 
@@ -84,9 +83,9 @@ def one_rollout_pool() -> Iterator[None]:
 def expert_policy(config: Config, paths: RunPaths) -> "PolicySpec":
     """The expert as a policy spec: the scripted controller (with the run's style) or the SB3 model."""
     from experts.policies import Saved, Scripted
+    from irl.pipeline.records import load_expert_metrics
 
-    metrics = read_json(paths.expert_metrics, "expert metrics", "expert")
-    if metrics.get("algo") == "scripted":
+    if load_expert_metrics(paths).algo == "scripted":
         return Scripted(config.expert.scripted_gain, config.run_style)
     return Saved(paths.expert_model)
 
@@ -94,3 +93,21 @@ def expert_policy(config: Config, paths: RunPaths) -> "PolicySpec":
 def features_of(episodes: Episodes, feature_map: FeatureMap) -> np.ndarray:
     """phi of the states reached after each action, shape (E, T, k)."""
     return feature_map(episodes.achieved_goal[:, 1:], episodes.desired_goal[:, 1:])
+
+
+def true_weights(config: Config) -> tuple[np.ndarray, float]:
+    """(w*, c) of the run's true reward r* = w* . phi - c over its feature map: success - 1 is the task's
+    sparse reward (``phi[0]`` is the success indicator, so w* = e_0, c = 1); a style adds its cost on
+    its feature."""
+    dim = feature_map_of(config).dim
+    if config.run_style.active:
+        return config.run_style.true_weights(dim - 1)
+    return np.eye(dim)[0], 1.0
+
+
+def true_reward(config: Config) -> LinearReward | None:
+    """The style expert's reward r* = w* . phi - c (None without a style: the env's own reward)."""
+    if not config.run_style.active:
+        return None
+    w_star, c = true_weights(config)
+    return LinearReward(feature_map_of(config), w_star, -c)

@@ -5,6 +5,7 @@ the agent the true reward trained the same way as the yardstick."""
 from typing import Any
 
 from irl.pipeline.rundir import TRUE_REWARD_AGENT
+from irl.pipeline.schemas import EvaluationRecord, TransferResults
 
 BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this env takes 7 joint-angle steps"
 
@@ -54,11 +55,11 @@ def baseline_columns(style: bool) -> tuple[str, ...]:
 
 
 def baseline_rows(
-    evaluation: dict[str, Any], transfer: dict[str, Any] | None, methods: list[str], env_id: str
+    evaluation: EvaluationRecord, transfer: TransferResults | None, methods: list[str], env_id: str
 ) -> list[list[str]]:
     """Expert, BC, task-only agent, each mixture (the run's env), then each transferred agent."""
-    style = evaluation.get("style", "none") != "none"
-    policies = evaluation["policies"]
+    style = evaluation.style_run
+    policies = evaluation.policies
     names = ["expert", "bc", "task-only", *(f"{m}/mixture" for m in methods)]
     rows = []
     for name in names:
@@ -66,12 +67,12 @@ def baseline_rows(
             rows += _goal_rows(name, env_id, policies[name], _cost(policies[name]), style)
     if transfer is None:
         return rows
-    for env in transfer["envs"]:
+    for env in transfer.envs:
         if env != env_id and "bc" in policies:
             rows.append(
                 ["bc", env, "all", BC_CANNOT_ACT if "Joints" in env else "not evaluated", *([""] * style), ""]
             )
-        for agent in (a for a in transfer["agents"] if a["env_id"] == env):
+        for agent in (a for a in transfer.agents if a["env_id"] == env):
             rows += _goal_rows(
                 _agent_label(agent["method"]), env, agent, f"{agent['timesteps']} env steps", style
             )
@@ -79,10 +80,10 @@ def baseline_rows(
 
 
 def baseline_finding(
-    evaluation: dict[str, Any], transfer: dict[str, Any] | None, methods: list[str], env_id: str
+    evaluation: EvaluationRecord, transfer: TransferResults | None, methods: list[str], env_id: str
 ) -> str | None:
     """One sentence with the numbers: BC against the mixtures, and what the recovered rewards trained."""
-    policies = evaluation["policies"]
+    policies = evaluation.policies
     if "bc" not in policies:
         return None
 
@@ -107,13 +108,13 @@ def baseline_finding(
                 ("" if true_reward else f"{a['method']} ")
                 + f"in {a['env_id']} {rate(a)}"
                 + (f" (unseen goals {rate(a['goals']['unseen'])})" if "unseen" in a.get("goals", {}) else "")
-                for a in transfer["agents"]
+                for a in transfer.agents
                 if (a["method"] == TRUE_REWARD_AGENT) == true_reward
             )
 
         text += "; fresh agents trained from scratch on the recovered rewards: " + agents(False)
-        if any("Joints" in env for env in transfer["envs"]):
+        if any("Joints" in env for env in transfer.envs):
             text += ", where BC cannot act at all"
-        if any(a["method"] == TRUE_REWARD_AGENT for a in transfer["agents"]):
+        if any(a["method"] == TRUE_REWARD_AGENT for a in transfer.agents):
             text += "; the same learner on the true reward: " + agents(True)
     return text + "."

@@ -4,7 +4,8 @@ import base64
 import html
 import importlib.metadata
 from pathlib import Path
-from typing import Any
+
+from irl.pipeline.schemas import EvaluationRecord, HistoryRecord
 
 LIBRARIES = (
     "torch",
@@ -40,19 +41,19 @@ def _fmt(value: float | None, digits: int = 3) -> str:
     return "n/a" if value is None else f"{value:.{digits}f}"
 
 
-def columns(evaluation: dict[str, Any]) -> tuple[str, ...]:
+def columns(evaluation: EvaluationRecord) -> tuple[str, ...]:
     """The table's columns: the style's only in a style run."""
-    style = evaluation.get("style", "none")
+    style = evaluation.style
     if style == "none":
         return COLUMNS
     extra = ("violation (95% CI)", "violating steps") + (("min clearance (m)",) if style == "avoid" else ())
     return COLUMNS[:3] + extra + COLUMNS[3:]
 
 
-def table_rows(evaluation: dict[str, Any]) -> list[list[str]]:
+def table_rows(evaluation: EvaluationRecord) -> list[list[str]]:
     """One row of formatted cells per policy, in the order expert, random, apprentices, mixtures."""
     rows = []
-    for name, entry in evaluation["policies"].items():
+    for name, entry in evaluation.policies.items():
         lo, hi = entry["success_ci95"]
         rlo, rhi = entry["return_ci95"]
         style = []
@@ -92,12 +93,12 @@ def html_table(rows: list[list[str]], header: tuple[str, ...]) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
-def style_finding(evaluation: dict[str, Any], methods: list[str]) -> str | None:
+def style_finding(evaluation: EvaluationRecord, methods: list[str]) -> str | None:
     """One sentence with the numbers of a style run: task-only agent, expert, each method's mixture."""
-    style = evaluation.get("style", "none")
+    style = evaluation.style
     if style == "none":
         return None
-    policies = evaluation["policies"]
+    policies = evaluation.policies
     broken = "enters the zone" if style == "avoid" else "breaks the top-down approach"
 
     def rate(name: str) -> str:
@@ -137,19 +138,19 @@ BOUNDS_NOTE = (
 )
 
 
-def summary_lines(histories: dict[str, dict]) -> list[str]:
+def summary_lines(histories: dict[str, HistoryRecord]) -> list[str]:
     """One line per method: why it stopped, the final margin, the mixture and what it cost."""
     lines = []
     for method, h in histories.items():
-        mix = h["mixture"]
-        lam = ", ".join(f"pi{i}: {v:.3f}" for i, v in zip(mix["indices"], mix["lambda"], strict=True))
+        mix = h.mixture
+        lam = ", ".join(f"pi{i}: {v:.3f}" for i, v in zip(mix.indices, mix.lam, strict=True))
         noise = (
             " (below the noise floor of mu_E: not distinguishable from convergence)"
-            if h["final_t_below_noise_floor"]
+            if h.final_t_below_noise_floor
             else ""
         )
         last = next(
-            (it["reward_vs_true"] for it in reversed(h["iterations"]) if "reward_vs_true" in it), None
+            (it.reward_vs_true for it in reversed(h.iterations) if it.reward_vs_true is not None), None
         )
         versus = (
             ""
@@ -157,11 +158,11 @@ def summary_lines(histories: dict[str, dict]) -> list[str]:
             else f"; the last w against the true w*: cosine {last['cosine']:.3f}, EPIC {last['epic']:.3f}"
         )
         lines.append(
-            f"{method}: stopped by {h['stop_reason']} after {len(h['iterations']) - 1} apprentice(s), "
-            f"final t = {h['final_t']:.4f} over pi^(0..n){noise}; mixture of apprentices "
+            f"{method}: stopped by {h.stop_reason} after {len(h.iterations) - 1} apprentice(s), "
+            f"final t = {h.final_t:.4f} over pi^(0..n){noise}; mixture of apprentices "
             f"lambda = [{lam}], ||mu_E - mu_mix|| = "
-            f"{mix['distance_to_expert']:.4f} ({100 * mix['relative_distance']:.1f}% of ||mu_E||); "
-            f"{h['apprentice_env_steps']} apprentice env steps, {h['wall_s']:.0f} s{versus}"
+            f"{mix.distance_to_expert:.4f} ({100 * mix.relative_distance:.1f}% of ||mu_E||); "
+            f"{h.apprentice_env_steps} apprentice env steps, {h.wall_s:.0f} s{versus}"
         )
     return lines
 
@@ -204,7 +205,7 @@ def markdown_document(
     parts = [
         "# Apprenticeship learning report",
         *([finding] if finding else []),
-        f"True-task evaluation over {evaluation['episodes']} deterministic episodes per policy on seeds "
+        f"True-task evaluation over {evaluation.episodes} deterministic episodes per policy on seeds "
         "disjoint from training; success = end-effector within 5 cm of the goal at the last step. "
         "Normalised scores are (score - random) / (expert - random).",
         markdown_table(rows, columns(evaluation)),
@@ -234,7 +235,7 @@ def html_document(
     )
     return f"""{html_head("Apprenticeship learning report")}
 <h1>Apprenticeship learning report</h1>{lead}
-<p>True-task evaluation over {evaluation["episodes"]} deterministic episodes per policy on seeds disjoint from
+<p>True-task evaluation over {evaluation.episodes} deterministic episodes per policy on seeds disjoint from
 training; success = end-effector within 5 cm of the goal at the last step. Normalised scores are
 (score - random) / (expert - random).</p>
 {html_table(rows, columns(evaluation))}

@@ -10,6 +10,7 @@ from matplotlib.ticker import MaxNLocator
 
 from common.files import atomic_path
 from features.styles import Style
+from irl.pipeline.schemas import EvaluationRecord, HistoryRecord
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (6, 4), **kwargs: Any) -> Any:
@@ -29,32 +30,32 @@ def _integer_iterations_and_legend(*axes: Any, fontsize: str | None = None) -> N
         ax.legend(fontsize=fontsize)
 
 
-def plot_margins(histories: dict[str, dict], path: Path) -> None:
+def plot_margins(histories: dict[str, HistoryRecord], path: Path) -> None:
     fig, ax = new_figure(figsize=(6, 4))
     for method, h in histories.items():
-        its = [it for it in h["iterations"] if it["t"] is not None]
-        xs = [it["index"] for it in its] + [len(h["iterations"])]
-        ax.plot(xs, [it["t"] for it in its] + [h["final_t"]], marker="o", label=method)
+        its = [it for it in h.iterations if it.t is not None]
+        xs = [it.index for it in its] + [len(h.iterations)]
+        ax.plot(xs, [it.t for it in its] + [h.final_t], marker="o", label=method)
     any_h = next(iter(histories.values()))
-    ax.axhline(any_h["noise_floor"], color="grey", ls="--", label="noise floor of mu_E (||stderr||)")
-    ax.axhline(any_h["epsilon"], color="black", ls=":", label="epsilon")
+    ax.axhline(any_h.noise_floor, color="grey", ls="--", label="noise floor of mu_E (||stderr||)")
+    ax.axhline(any_h.epsilon, color="black", ls=":", label="epsilon")
     ax.set(xlabel="iteration i", ylabel="margin t^(i)", title="Margin t per iteration", yscale="log")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend()
     save_figure(fig, path)
 
 
-def plot_distance_and_success(histories: dict[str, dict], evaluation: dict, path: Path) -> None:
+def plot_distance_and_success(
+    histories: dict[str, HistoryRecord], evaluation: EvaluationRecord, path: Path
+) -> None:
     fig, (left, right) = new_figure(1, 2, figsize=(11, 4))
     for method, h in histories.items():
-        its = h["iterations"]
-        left.plot(
-            [it["index"] for it in its], [it["distance_to_expert"] for it in its], marker="o", label=method
-        )
-        apprentices = [it["index"] for it in its[1:]]
-        success = [evaluation["policies"][f"{method}/apprentice_{i}"]["success_rate"] for i in apprentices]
+        its = h.iterations
+        left.plot([it.index for it in its], [it.distance_to_expert for it in its], marker="o", label=method)
+        apprentices = [it.index for it in its[1:]]
+        success = [evaluation.policies[f"{method}/apprentice_{i}"]["success_rate"] for i in apprentices]
         right.plot(apprentices, success, marker="o", label=method)
-    right.axhline(evaluation["policies"]["expert"]["success_rate"], color="green", ls="--", label="expert")
+    right.axhline(evaluation.policies["expert"]["success_rate"], color="green", ls="--", label="expert")
     left.set(
         xlabel="iteration i (0 = random)",
         ylabel="||mu^(i) - mu_E||_2",
@@ -70,12 +71,14 @@ def plot_distance_and_success(histories: dict[str, dict], evaluation: dict, path
     save_figure(fig, path)
 
 
-def plot_style_per_iteration(histories: dict[str, dict], evaluation: dict, path: Path) -> None:
+def plot_style_per_iteration(
+    histories: dict[str, HistoryRecord], evaluation: EvaluationRecord, path: Path
+) -> None:
     """Per iteration, each apprentice's style violation rate (with its CI) and true success."""
     fig, (left, right) = new_figure(1, 2, figsize=(11, 4))
-    policies = evaluation["policies"]
+    policies = evaluation.policies
     for method, h in histories.items():
-        indices = [it["index"] for it in h["iterations"][1:]]
+        indices = [it.index for it in h.iterations[1:]]
         kept = [policies[f"{method}/apprentice_{i}"]["style"] for i in indices]
         rates = np.array([k["violation_rate"] for k in kept])
         bounds = np.array([k["violation_ci95"] for k in kept]).reshape(-1, 2)
@@ -108,14 +111,13 @@ def plot_style_per_iteration(histories: dict[str, dict], evaluation: dict, path:
     save_figure(fig, path)
 
 
-def plot_reward_vs_true(histories: dict[str, dict], path: Path) -> None:
+def plot_reward_vs_true(histories: dict[str, HistoryRecord], path: Path) -> None:
     """Per iteration, the learned w against the true w*: cosine similarity and EPIC distance."""
     fig, (left, right) = new_figure(1, 2, figsize=(11, 4))
     for method, h in histories.items():
-        its = [it for it in h["iterations"] if "reward_vs_true" in it]
-        xs = [it["index"] for it in its]
-        left.plot(xs, [it["reward_vs_true"]["cosine"] for it in its], marker="o", label=method)
-        right.plot(xs, [it["reward_vs_true"]["epic"] for it in its], marker="o", label=method)
+        versus = {it.index: it.reward_vs_true for it in h.iterations if it.reward_vs_true is not None}
+        left.plot(list(versus), [v["cosine"] for v in versus.values()], marker="o", label=method)
+        right.plot(list(versus), [v["epic"] for v in versus.values()], marker="o", label=method)
     left.set(xlabel="iteration i", ylabel="cos(w, w*)", ylim=(-1.05, 1.05), title="Cosine of w^(i) and w*")
     right.set(
         xlabel="iteration i", ylabel="EPIC distance", ylim=(-0.02, 1.0), title="EPIC(w^(i) . phi, w* . phi)"
@@ -124,14 +126,14 @@ def plot_reward_vs_true(histories: dict[str, dict], path: Path) -> None:
     save_figure(fig, path)
 
 
-def plot_weights(histories: dict[str, dict], path: Path) -> None:
+def plot_weights(histories: dict[str, HistoryRecord], path: Path) -> None:
     fig, axes = new_figure(1, len(histories), figsize=(6 * len(histories), 4), squeeze=False)
     for ax, (method, h) in zip(axes[0], histories.items(), strict=True):
-        its = [it for it in h["iterations"] if it["w"] is not None]
-        names, width = h["components"], 0.8 / max(1, len(its))
+        its = h.apprentices  # every one has a w
+        names, width = h.components, 0.8 / max(1, len(its))
         for j, it in enumerate(its):
-            w = np.asarray(it["w"]) / np.linalg.norm(it["w"])
-            ax.bar(np.arange(len(names)) + j * width, w, width, label=f"w^({it['index']})")
+            w = np.asarray(it.w) / np.linalg.norm(np.asarray(it.w))
+            ax.bar(np.arange(len(names)) + j * width, w, width, label=f"w^({it.index})")
         ax.set_xticks(np.arange(len(names)) + width * (len(its) - 1) / 2, names)
         ax.axhline(0, color="black", lw=0.5)
         ax.set(title=f"{method}: learned w per iteration (unit norm)", ylabel="weight")
@@ -139,11 +141,11 @@ def plot_weights(histories: dict[str, dict], path: Path) -> None:
     save_figure(fig, path)
 
 
-def plot_mu_components(histories: dict[str, dict], evaluation: dict, path: Path) -> None:
-    names = next(iter(histories.values()))["components"]
-    bars = {"mu_E (demonstrations)": evaluation["mu_expert_demos"]}
+def plot_mu_components(histories: dict[str, HistoryRecord], evaluation: EvaluationRecord, path: Path) -> None:
+    names = next(iter(histories.values())).components
+    bars = {"mu_E (demonstrations)": evaluation.mu_expert_demos}
     for method in histories:
-        bars[f"{method} mixture (evaluated)"] = evaluation["policies"][f"{method}/mixture"]["mu"]
+        bars[f"{method} mixture (evaluated)"] = evaluation.policies[f"{method}/mixture"]["mu"]
     fig, ax = new_figure(figsize=(7, 4))
     width = 0.8 / len(bars)
     for j, (label, mu) in enumerate(bars.items()):
@@ -154,12 +156,12 @@ def plot_mu_components(histories: dict[str, dict], evaluation: dict, path: Path)
     save_figure(fig, path)
 
 
-def chosen_policies(histories: dict[str, dict]) -> list[str]:
+def chosen_policies(histories: dict[str, HistoryRecord]) -> list[str]:
     """The expert and, per method, the apprentice with the largest mixture weight."""
     names = ["expert"]
     for method, h in histories.items():
-        mix = h["mixture"]
-        names.append(f"{method}/apprentice_{mix['indices'][int(np.argmax(mix['lambda']))]}")
+        mix = h.mixture
+        names.append(f"{method}/apprentice_{mix.indices[int(np.argmax(mix.lam))]}")
     return names
 
 

@@ -1,10 +1,10 @@
 """The report stage: tables and figures built only from the run's files, never by retraining."""
 
-from common.files import read_json, write_text
+from common.files import write_text
 from features.maps import REACH_THRESHOLD
 from irl.pipeline.history import load_history
 from irl.pipeline.job import StageJob
-from irl.pipeline.records import load_evaluation
+from irl.pipeline.records import load_evaluation, load_transfer_results
 from irl.report.baselines import baseline_columns, baseline_finding, baseline_rows
 from irl.report.document import (
     html_document,
@@ -59,10 +59,8 @@ def run_report(job: StageJob) -> None:
     rows = table_rows(evaluation)
     summary = summary_lines(histories)
     finding = style_finding(evaluation, methods)
-    transfer = None
-    if paths.transfer_results.is_file():
-        transfer = read_json(paths.transfer_results, "transfer results", "transfer")
-    style_run = evaluation.get("style", "none") != "none"
+    transfer = load_transfer_results(paths)
+    style_run = evaluation.style_run
     baselines = (
         baseline_columns(style_run),
         baseline_rows(evaluation, transfer, methods, config.run.env_id),

@@ -1,0 +1,121 @@
+"""The typed records of a run's JSON files: each is written and read through one frozen dataclass
+(see :mod:`common.records`), with its schema version."""
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One policy of the loop in ``history.json``: pi^(0) is the random policy (no w, no t)."""
+
+    index: int
+    w: list[float] | None
+    t: float | None
+    mu: list[float]
+    mu_stderr: list[float]
+    metrics: dict[str, Any]
+    distance_to_expert: float
+    reward_vs_true: dict[str, float] | None = None  # style runs: cosine and EPIC against w*
+
+
+@dataclass(frozen=True)
+class MixtureRecord:
+    """The loop's output: a mixture of its apprentices, one drawn per episode with probability lam."""
+
+    over: str
+    indices: list[int]
+    lam: list[float] = field(metadata={"json": "lambda"})
+    mu: list[float]
+    distance_to_expert: float
+    relative_distance: float
+
+
+@dataclass(frozen=True)
+class HistoryRecord:
+    """``irl/<method>/history.json``: every iteration, the final margin, why it stopped, the mixture."""
+
+    SCHEMA = 1
+
+    method: str
+    feature_map: str
+    components: list[str]
+    gamma: float
+    horizon: int
+    epsilon: float
+    mu_expert: list[float]
+    mu_expert_stderr: list[float]
+    noise_floor: float
+    iterations: tuple[IterationRecord, ...]
+    final_t: float
+    final_t_over: str
+    final_w: list[float]
+    stop_reason: str
+    final_t_below_noise_floor: bool
+    mixture: MixtureRecord
+    apprentice_env_steps: int
+    wall_s: float
+
+    @property
+    def apprentices(self) -> tuple[IterationRecord, ...]:
+        """pi^(1..n), without the random policy."""
+        return self.iterations[1:]
+
+
+#: One policy's (or transferred agent's) true-task scores, as :func:`irl.pipeline.evaluate.true_task_scores`
+#: and the scoreboard make them: success and return with intervals, the style and goal-region splits.
+Scores = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class EvaluationRecord:
+    """``evaluation.json``: every policy of the run scored on the evaluation seeds."""
+
+    SCHEMA = 1
+
+    episodes: int
+    seed: int
+    mu_expert_demos: list[float]
+    components: list[str]
+    style: str
+    policies: dict[str, Scores]
+    wall_s: float
+
+    @property
+    def style_run(self) -> bool:
+        return self.style != "none"
+
+
+@dataclass(frozen=True)
+class TransferResults:
+    """``transfer/results.json``: every fresh agent trained on a recovered (or the true) reward."""
+
+    SCHEMA = 1
+
+    envs: list[str]
+    timesteps: int
+    reward: str
+    agents: tuple[Scores, ...]
+
+
+@dataclass(frozen=True)
+class ExpertMetrics:
+    """``expert/metrics.json``: how the expert was made and how it scores on the evaluation seeds."""
+
+    SCHEMA = 1
+
+    algo: str
+    timesteps: int  # env steps of training (0: scripted)
+    training: dict[str, Any]  # the learner's metrics: budget, periodic checks, wall time
+    wall_s: float
+    success_rate: float
+    success_ci95: list[float]
+    mean_return: float
+    return_ci95: list[float]
+    eval_episodes: int
+    seed: int
+    env_id: str
+    horizon: int
+    style: dict[str, Any] | None = None  # the style's violation rate and interval (style runs)
+    w_star: list[float] | None = None
+    c_star: float | None = None
