@@ -3,11 +3,13 @@
 1. Feature-expectation rollouts: the raw env with random actions in one process per core (the ceiling),
    a plain one-env loop and the project's estimator (lockstep envs with batched inference, spread over
    worker processes), each as a fraction of the ceiling.
-2. Expert training: env steps and training seconds until deterministic success first reaches 0.95.
-3. The IRL loop: apprentice env steps and seconds until the mixture meets the quality bar, training every
+2. Training: TD3 + HER env steps per second, the gradient step and HER's sampling in ms, against the
+   plain-torch update of the same networks (the training ceiling).
+3. Expert training: env steps and training seconds until deterministic success first reaches 0.95.
+4. The IRL loop: apprentice env steps and seconds until the mixture meets the quality bar, training every
    apprentice from scratch for its full budget against the run's own strategy (reused random episodes,
    warm starts, early stop).
-4. The whole pipeline of the run's config on a fresh folder: wall time and env steps per stage.
+5. The whole pipeline of the run's config on a fresh folder: wall time and env steps per stage.
 """
 
 import dataclasses
@@ -22,8 +24,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from common.files import read_json, write_json
+from experts.ceiling import plain_step_ms
 from experts.envs import make_base_env, make_env
 from experts.episodes import Episodes
 from experts.policies import PolicySpec, Saved, SB3Policy
@@ -54,10 +58,12 @@ class BenchSizes:
     expert_check_every: int
     expert_max_steps: int
     check_episodes: int
+    training_steps: int  # env steps of apprentice training timed after its buffer is filled
+    gradient_steps: int  # gradient steps (and HER samples, and plain-torch updates) timed
 
 
-FULL = BenchSizes(rollout_episodes=200, expert_check_every=1000, expert_max_steps=10_000, check_episodes=100)
-QUICK = BenchSizes(rollout_episodes=16, expert_check_every=100, expert_max_steps=200, check_episodes=8)
+FULL = BenchSizes(200, 1000, 10_000, 100, training_steps=2000, gradient_steps=1000)
+QUICK = BenchSizes(16, 100, 200, 8, training_steps=100, gradient_steps=20)
 
 
 def _raw_env_seconds(env_id: str, horizon: int, steps: int, seed: int) -> float:
@@ -159,6 +165,49 @@ def mixture_episodes(
     episodes = Episodes.concatenate(parts)
     restore = np.argsort(np.concatenate(order))
     return episodes.take(restore)
+
+
+def bench_training(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any]:
+    """The apprentice's TD3 + HER training against its ceiling: env steps/s of training, the gradient step
+    (``model.train``) and HER's ``sample`` alone in ms, and the plain-torch update of the same networks
+    on random batches (:mod:`experts.ceiling`), all in this process."""
+    run = config.run
+    settings = agent_settings(config.apprentice, config.features.gamma)
+    env = training_env(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0)
+    model = build_model(settings, env, seed=0)
+    assert isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None
+    model.learn(total_timesteps=settings.learning_starts + settings.batch_size)  # a buffer to sample
+    start = time.perf_counter()
+    model.learn(total_timesteps=sizes.training_steps, reset_num_timesteps=False)
+    steps_per_s = sizes.training_steps / (time.perf_counter() - start)
+    start = time.perf_counter()
+    model.train(gradient_steps=sizes.gradient_steps, batch_size=settings.batch_size)
+    step_ms = 1000 * (time.perf_counter() - start) / sizes.gradient_steps
+    buffer = model.replay_buffer
+    start = time.perf_counter()
+    for _ in range(sizes.gradient_steps):
+        buffer.sample(settings.batch_size, env=model._vec_normalize_env)
+    sample_ms = 1000 * (time.perf_counter() - start) / sizes.gradient_steps
+    env.close()
+    spaces = env.observation_space.spaces.values()  # type: ignore[attr-defined]
+    obs_dim = sum(int(np.prod(space.shape)) for space in spaces)
+    act_dim = int(np.prod(env.action_space.shape or ()))
+    plain_ms = plain_step_ms(settings, obs_dim, act_dim, sizes.gradient_steps)
+    result = {
+        "training_env_steps_per_s": steps_per_s,
+        "gradient_step_ms": step_ms,
+        "her_sample_ms": sample_ms,
+        "plain_torch_step_ms": plain_ms,
+        "step_of_ceiling": plain_ms / step_ms,
+        "her_share_of_step": sample_ms / step_ms,
+        "net_arch": list(settings.net_arch),
+        "batch_size": settings.batch_size,
+    }
+    log(
+        f"bench training: {steps_per_s:.0f} env steps/s; gradient step {step_ms:.2f} ms (HER sample "
+        f"{sample_ms:.2f} ms), plain torch {plain_ms:.2f} ms: {plain_ms / step_ms:.2f} of the ceiling"
+    )
+    return result
 
 
 #: The expert benchmark's bar: deterministic success on the check episodes.
@@ -348,6 +397,7 @@ def run_bench(run_dir: Path, quick: bool, out: Path, log: Log) -> dict[str, Any]
             "method": method,
             "strategy": strategy_label(config),
             "rollouts": bench_rollouts(config, sizes, log),
+            "training": bench_training(config, sizes, log),
             "expert": [bench_expert(config, algo, sizes, log) for algo in ("td3", "ddpg")],
             "irl": bench_irl(config, paths, method, sizes, log),
             "pipeline": bench_pipeline(paths.config, log),
@@ -382,6 +432,25 @@ def _rollout_rows(r: dict[str, Any]) -> list[Row]:
             f"{r['baseline_steps_per_s']:.0f} one-env loop ({r['baseline_of_ceiling']:.2f} of the raw env)",
             f"{r['estimator_steps_per_s']:.0f} estimator",
             f"{r['speedup']:.2f}x",
+        ),
+    ]
+
+
+def _training_rows(t: dict[str, Any]) -> list[Row]:
+    arch = f"net_arch {t['net_arch']}, batch {t['batch_size']}"
+    return [
+        ("training (env steps/s)", "", f"{t['training_env_steps_per_s']:.0f} TD3 + HER, {arch}", ""),
+        (
+            "training: one gradient step (ms)",
+            f"{t['plain_torch_step_ms']:.2f} plain torch, same networks",
+            f"{t['gradient_step_ms']:.2f} SB3 TD3 + HER",
+            f"{t['step_of_ceiling']:.2f} of it",
+        ),
+        (
+            "training: HER sampling (ms)",
+            "",
+            f"{t['her_sample_ms']:.2f} HerReplayBuffer.sample",
+            f"{t['her_share_of_step']:.2f} of the step",
         ),
     ]
 
@@ -443,6 +512,7 @@ def format_table(results: dict[str, Any]) -> str:
     """The benchmark's results as an aligned text table: measure, baseline, project, ratio."""
     rows = [
         *_rollout_rows(results["rollouts"]),
+        *_training_rows(results["training"]),
         *_expert_rows(results["expert"]),
         *_irl_rows(results["irl"], results["method"], results["strategy"]),
         *_pipeline_rows(results["pipeline"]),

@@ -20,6 +20,9 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     assert list(stages)[:4] == ["expert", "task-only", "demos", "features"] and "evaluate" in stages
     # The evaluate stage plays episodes (8 policies of the smoke run): its env steps are counted.
     assert stages["evaluate"]["env_steps"] > 0 and stages["features"]["env_steps"] == 0
+    training = results["training"]
+    assert training["gradient_step_ms"] > 0 and training["plain_torch_step_ms"] > 0
+    assert 0 < training["her_share_of_step"] < 1 and training["step_of_ceiling"] > 0
     assert [e["algo"] for e in results["expert"]] == ["td3", "ddpg"]
     assert all(e["curve"] for e in results["expert"])
     assert {"from_scratch", "project"} <= set(results["irl"])
@@ -28,6 +31,7 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     assert (
         table.startswith("measure")
         and "rollouts (env steps/s)" in table
+        and "training: one gradient step (ms)" in table
         and "warm start + early stop" in table
         and "pipeline: evaluate" in table
     )
@@ -36,3 +40,27 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
 def test_full_bench_needs_a_finished_features_stage(tmp_path, capsys):
     assert main(["bench", "--run-dir", str(tmp_path / "missing"), "--out", str(tmp_path / "b.json")]) == 2
     assert "pass --config" in capsys.readouterr().err
+
+
+def test_the_plain_td3_ceiling_is_a_real_update():
+    """Critics learn every step, the actor every second one, and targets follow by tau."""
+    import torch
+
+    from experts.ceiling import PlainTD3
+    from experts.training import AgentSettings
+    from tests.conftest import TINY
+
+    td3 = PlainTD3(AgentSettings(algo="td3", **TINY), obs_dim=12, act_dim=3)
+    batch = td3.random_batch(torch.Generator().manual_seed(0))
+
+    def weights(net):
+        return torch.cat([p.detach().flatten().clone() for p in net.parameters()])
+
+    actor, critics, target = weights(td3.actor), weights(td3.critics), weights(td3.critics_target)
+    td3.step(batch)
+    assert not torch.equal(weights(td3.critics), critics) and torch.equal(weights(td3.actor), actor)
+    assert torch.equal(weights(td3.critics_target), target)
+    td3.step(batch)
+    assert not torch.equal(weights(td3.actor), actor)
+    moved = weights(td3.critics_target) - target
+    assert torch.allclose(moved, TINY["tau"] * (weights(td3.critics) - target), atol=1e-6)
