@@ -33,10 +33,10 @@ from experts.episodes import Episodes
 from experts.policies import PolicySpec, Saved, SB3Policy
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
-from experts.training import build_model, save_model, train, training_env
+from experts.training import build_model, save_model, training_env
 from irl.config import Config
 from irl.maths.mixture import fit_mixture
-from irl.pipeline.expert import periodic_check
+from irl.pipeline.expert import train_expert
 from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history
 from irl.pipeline.records import require
@@ -231,16 +231,7 @@ def bench_expert(config: Config, algo: str, sizes: BenchSizes, log: Log) -> dict
         tempfile.TemporaryDirectory() as tmp,
         RolloutRunner(run.env_id, run.horizon, workers=config.compute.workers) as runner,
     ):
-        check = periodic_check(config, runner, Path(tmp) / "model.zip")
-        _, metrics = train(
-            agent_settings(expert, expert.gamma),
-            run.env_id,
-            run.horizon,
-            run.seed,
-            Stream.EXPERT_TRAIN,
-            progress_bar=False,
-            check=check,
-        )
+        _, metrics = train_expert(config, runner, Path(tmp) / "model.zip", progress_bar=False)
     curve = [
         {"steps": c["timesteps"], "train_s": c["train_s"], "success": c["score"]} for c in metrics["checks"]
     ]

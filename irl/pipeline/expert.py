@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from common.records import write_record
-from experts.episodes import save_episodes
+from experts.episodes import Episodes, save_episodes
 from experts.policies import PolicySpec, Saved, Scripted
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
@@ -35,6 +35,24 @@ def periodic_check(config: Config, runner: RolloutRunner, scratch: Path) -> Peri
     return PeriodicCheck(cfg.check_every, success, cfg.check_success)
 
 
+def train_expert(
+    config: Config, runner: RolloutRunner, scratch: Path, progress_bar: bool | None = None
+) -> tuple[Any, dict[str, Any]]:
+    """The [expert] learner on the true reward (r* in a style run), stopped by :func:`periodic_check`."""
+    cfg, run = config.expert, config.run
+    return train(
+        agent_settings(cfg, cfg.gamma),
+        run.env_id,
+        run.horizon,
+        run.seed,
+        Stream.EXPERT_TRAIN,
+        reward_fn=true_reward(config),
+        goal_ok=config.goal_filter(),
+        check=periodic_check(config, runner, scratch),
+        progress_bar=progress_bar,
+    )
+
+
 def run_expert(job: StageJob) -> None:
     """Train (or script) the expert and score it on [expert].eval_episodes deterministic episodes.
 
@@ -45,42 +63,54 @@ def run_expert(job: StageJob) -> None:
     start = time.perf_counter()
     policy: PolicySpec
     train_metrics: dict[str, Any]
-    reward = true_reward(config)
     with rollout_runner(config) as runner, tempfile.TemporaryDirectory() as tmp:
         if cfg.algo == "scripted":
             policy, train_metrics = Scripted(cfg.scripted_gain, style), {"algo": "scripted", "timesteps": 0}
             paths.expert_model.unlink(missing_ok=True)
         else:
-            on = "the task reward" if reward is None else f"task reward + {style.name} style cost"
+            on = "the task reward" if not style.active else f"task reward + {style.name} style cost"
             log(f"expert: training {cfg.algo.upper()} + HER on {on}, at most {cfg.timesteps} env steps")
-            model, train_metrics = train(
-                agent_settings(cfg, cfg.gamma),
-                run.env_id,
-                run.horizon,
-                run.seed,
-                Stream.EXPERT_TRAIN,
-                reward_fn=reward,
-                goal_ok=config.goal_filter(),
-                check=periodic_check(config, runner, Path(tmp) / "check.zip"),
-            )
+            model, train_metrics = train_expert(config, runner, Path(tmp) / "check.zip")
             save_model(model, paths.expert_model)
             policy = Saved(paths.expert_model)
         # On the evaluation seeds, so that the evaluate stage's expert row is these very episodes.
         episodes = runner.run(policy, episode_seeds(Stream.EVALUATION, run.seed, cfg.eval_episodes))
     save_episodes(paths.expert_episodes, episodes)
-    summary = summarise_true_task(episodes.final_success, episodes.returns)
+    metrics = expert_metrics(config, train_metrics, episodes, round(time.perf_counter() - start, 3))
+    write_record(paths.expert_metrics, metrics)
+    kept = (
+        "" if metrics.style is None else f", {style.name} violated in {metrics.style['violation_rate']:.1%}"
+    )
+    low, high = metrics.success_ci95
+    log(
+        f"expert: {metrics.algo} success {metrics.success_rate:.3f} (95% CI {low:.3f}-{high:.3f}) over "
+        f"{metrics.eval_episodes} episodes, mean return {metrics.mean_return:.2f}{kept}, "
+        f"{metrics.wall_s:.0f} s"
+    )
+
+
+def expert_metrics(
+    config: Config, training: dict[str, Any], episodes: Episodes, wall_s: float
+) -> ExpertMetrics:
+    """``expert/metrics.json``: its training, its true-task scores and, in a style run, the style kept
+    and w*, c of r*."""
+    summary, run, reward = (
+        summarise_true_task(episodes.final_success, episodes.returns),
+        config.run,
+        true_reward(config),
+    )
     style_entry: dict[str, Any] = {}
     if reward is not None:
         style_entry = {
-            "style": summarise_style(style, episodes.achieved_goal, episodes.desired_goal),
+            "style": summarise_style(config.run_style, episodes.achieved_goal, episodes.desired_goal),
             "w_star": reward.w.tolist(),
             "c_star": -reward.offset,
         }
-    metrics = ExpertMetrics(
-        algo=train_metrics["algo"],
-        timesteps=train_metrics["timesteps"],
-        training=train_metrics,
-        wall_s=round(time.perf_counter() - start, 3),
+    return ExpertMetrics(
+        algo=training["algo"],
+        timesteps=training["timesteps"],
+        training=training,
+        wall_s=wall_s,
         success_rate=summary["success_rate"],
         success_ci95=summary["success_ci95"],
         mean_return=summary["mean_return"],
@@ -90,14 +120,4 @@ def run_expert(job: StageJob) -> None:
         env_id=run.env_id,
         horizon=run.horizon,
         **style_entry,
-    )
-    write_record(paths.expert_metrics, metrics)
-    kept = (
-        "" if metrics.style is None else f", {style.name} violated in {metrics.style['violation_rate']:.1%}"
-    )
-    log(
-        f"expert: {metrics.algo} success {metrics.success_rate:.3f} "
-        f"(95% CI {summary['success_ci95'][0]:.3f}-{summary['success_ci95'][1]:.3f}) over "
-        f"{summary['episodes']} episodes, mean return {metrics.mean_return:.2f}{kept}, "
-        f"{metrics.wall_s:.0f} s"
     )
