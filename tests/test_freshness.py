@@ -92,3 +92,23 @@ def test_status_reports_each_stage_by_content(learned_run, capsys):
     states = _states(capsys, learned_run)
     assert states["demos"] == "stale (inputs or outputs changed)"  # its output is not what it wrote
     assert states["features"] == "stale (inputs or outputs changed)"
+
+
+def test_a_stamp_of_an_older_artifact_layout_is_stale(tmp_path, smoke_config):
+    """A run folder made by code that wrote another layout is redone, not read and failed on."""
+    import json
+
+    from irl.cli import main
+
+    run = tmp_path / "run"
+    assert main(["expert", "--config", str(smoke_config), "--run-dir", str(run)]) == 0
+    stamp = run / "stamps" / "expert.json"
+    record = json.loads(stamp.read_text())
+    record.pop("layout")
+    stamp.write_text(json.dumps(record))
+    from irl.runner import load_run, stage_status
+
+    config, paths = load_run(run, None, [])
+    assert stage_status(config, paths)["expert"] == "stale (written by an older layout of the artifacts)"
+    assert main(["expert", "--run-dir", str(run)]) == 0
+    assert stage_status(config, paths)["expert"] == "up to date"

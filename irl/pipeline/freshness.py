@@ -21,6 +21,10 @@ from irl.pipeline.rundir import RunPaths
 Log = Callable[[str], None]
 Digests = dict[str, str | None]
 
+#: The layout of the artifacts the stages write. A stamp of another layout (older code) is stale, so a
+#: run folder made before a change of layout is redone instead of failing on its files.
+ARTIFACT_LAYOUT = 2  # 2: typed records with schema_version
+
 
 @dataclass(frozen=True)
 class StageFiles:
@@ -58,11 +62,13 @@ class StageStamp:
         self._started, self._steps_before = time.perf_counter(), env_steps()
 
     def state(self) -> str:
-        """The stage's state: missing, up to date, or stale (inputs or outputs changed)."""
+        """The stage's state: missing, up to date, or stale (inputs, outputs or the layout changed)."""
         if not all(p.exists() for p in self.files.outputs):
             return "missing"
         current = {"inputs": self.inputs, "outputs": digests(self.files.outputs, self.paths.root)}
         recorded = read_record(self.paths.stamp(self.stage)) or {}
+        if recorded and recorded.get("layout") != ARTIFACT_LAYOUT:
+            return "stale (written by an older layout of the artifacts)"
         fresh = all(recorded.get(key) == value for key, value in current.items())
         return "up to date" if fresh else "stale (inputs or outputs changed)"
 
@@ -77,4 +83,5 @@ class StageStamp:
             "wall_s": round(time.perf_counter() - self._started, 3),
             "env_steps": env_steps() - self._steps_before,
         }
-        write_json(self.paths.stamp(self.stage), {"inputs": self.inputs, "outputs": outputs, "cost": cost})
+        record = {"layout": ARTIFACT_LAYOUT, "inputs": self.inputs, "outputs": outputs, "cost": cost}
+        write_json(self.paths.stamp(self.stage), record)
