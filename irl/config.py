@@ -67,6 +67,9 @@ class ComputeConfig:
     """[compute]: how the work is spread; changing it never changes a result, so no stage reruns."""
 
     workers: int = _positive_int(2, "processes that share rollouts (feature expectations, evaluation)")
+    method_processes: int = _positive_int(
+        1, "IRL methods learned side by side, one process each, after the work they share"
+    )
 
 
 @dataclass

@@ -83,6 +83,14 @@ def run_stage(
             stale.append(stamp)
     if not stale:
         return
+    processes = min(config.compute.method_processes, len(stale))
+    if stage.load_side_by_side is not None and processes > 1:
+        stamps = [StageStamp(checked.stage, checked.files, paths) for checked in stale]
+        jobs = [StageJob(config, paths, force, log, s.inputs, s.stage.partition(" ")[2]) for s in stamps]
+        steps = stage.load_side_by_side()(jobs, processes)
+        for stamp, job in zip(stamps, jobs, strict=True):
+            stamp.record(env_steps=steps[str(job.method)])
+        return
     function = stage.load()
     for checked in stale:
         stamp = StageStamp(checked.stage, checked.files, paths)

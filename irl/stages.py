@@ -22,6 +22,8 @@ if TYPE_CHECKING:
     from irl.pipeline.job import StageJob
 
 StageFunction = Callable[["StageJob"], None]
+#: Runs several per-method jobs in that many processes at once; returns each method's env steps.
+SideBySide = Callable[[list["StageJob"], int], dict[str, int]]
 Files = Callable[[Config, RunPaths], tuple[Path, ...]]
 
 
@@ -59,6 +61,12 @@ def _load_learn() -> StageFunction:
     from irl.pipeline.learn import run_learn
 
     return run_learn
+
+
+def _load_learn_side_by_side() -> SideBySide:
+    from irl.pipeline.learn import run_learn_side_by_side
+
+    return run_learn_side_by_side
 
 
 def _load_evaluate() -> StageFunction:
@@ -111,6 +119,8 @@ class Stage:
     in_pipeline: bool = True
     #: one stamp (and one sweep task) per method of ``[irl] methods``
     per_method: bool = False
+    #: a per-method stage's way of running its methods side by side (``[compute] method_processes``)
+    load_side_by_side: Callable[[], SideBySide] | None = None
 
 
 STAGES: tuple[Stage, ...] = (
@@ -166,6 +176,7 @@ STAGES: tuple[Stage, ...] = (
         target="irl/summary.json",
         needs=("features",),
         per_method=True,
+        load_side_by_side=_load_learn_side_by_side,
     ),
     Stage(
         "evaluate",

@@ -340,3 +340,39 @@ def test_the_yardstick_agent_learns_the_true_reward_up_to_scale(name):
     scale = np.linalg.norm(true_reward_weights(config))
     assert (true == 0).any() and (true < -1).any() == style.active  # both kinds of state are drawn
     np.testing.assert_allclose(reward(achieved, desired) * scale, true, atol=1e-12)
+
+
+def test_methods_side_by_side_give_the_histories_of_a_sequential_run(smoke_run, tmp_path, capsys):
+    """[compute] method_processes = 2: the methods learn in two processes after their shared first
+    apprentice; every iteration (w, mu, the apprentice's training) and mixture is the sequential one."""
+    import shutil
+
+    run = _own_copy(smoke_run, tmp_path)
+    shutil.rmtree(run / "irl")
+    for stamp in (run / "stamps").glob("learn-*.json"):
+        stamp.unlink()
+    capsys.readouterr()
+    assert main(["learn", "--run-dir", str(run), "--set", "compute.method_processes=2"]) == 0
+    assert "the first apprentice, shared with the other methods" in capsys.readouterr().err
+    for method in ("max-margin", "projection"):
+        side = json.loads((run / f"irl/{method}/history.json").read_text())
+        alone = json.loads((smoke_run / f"irl/{method}/history.json").read_text())
+        assert len(side["iterations"]) == len(alone["iterations"])
+        for a, b in zip(side["iterations"], alone["iterations"], strict=True):
+            assert a["w"] == pytest.approx(b["w"], abs=1e-9) and a["mu"] == pytest.approx(b["mu"], abs=1e-9)
+            assert a["metrics"].get("timesteps") == b["metrics"].get("timesteps")
+            assert a["metrics"].get("shared") == b["metrics"].get("shared")
+        assert side["mixture"]["lambda"] == pytest.approx(alone["mixture"]["lambda"], abs=1e-6)
+        assert side["stop_reason"] == alone["stop_reason"]
+        stamp = json.loads((run / f"stamps/learn-{method}.json").read_text())
+        assert stamp["cost"]["env_steps"] > 0
+    states = dict(line.split(": ", 1) for line in _status(run))
+    assert states["learn max-margin"] == states["learn projection"] == "up to date"
+
+
+def _status(run):
+    done = subprocess.run(
+        [sys.executable, "-m", "irl.cli", "status", "--run-dir", str(run)],
+        capture_output=True, text=True, cwd=ROOT, check=True,
+    )  # fmt: skip
+    return done.stderr.strip().splitlines()

@@ -15,7 +15,7 @@ from typing import Any
 
 from common.errors import UserError
 from common.files import file_digest, read_json, write_json
-from experts.envs import env_steps
+from experts.envs import env_steps as steps_taken
 from irl.pipeline.rundir import RunPaths
 
 Log = Callable[[str], None]
@@ -59,7 +59,7 @@ class StageStamp:
     def __init__(self, stage: str, files: StageFiles, paths: RunPaths) -> None:
         self.stage, self.paths, self.files = stage, paths, files
         self.inputs = digests(self.files.inputs, paths.root)
-        self._started, self._steps_before = time.perf_counter(), env_steps()
+        self._started, self._steps_before = time.perf_counter(), steps_taken()
 
     def state(self) -> str:
         """The stage's state: missing, up to date, or stale (inputs, outputs or the layout changed)."""
@@ -75,13 +75,14 @@ class StageStamp:
     def say_up_to_date(self, log: Log) -> None:
         log(f"{self.stage}: up to date ({self.files.outputs[0]}); use --force to rerun")
 
-    def record(self) -> None:
+    def record(self, env_steps: int | None = None) -> None:
         """Mark the stage finished from the inputs seen at the start and the outputs now on disk, with
-        the seconds and env steps it took since the stamp was made (``irl bench`` reads them)."""
+        the seconds and env steps it took since the stamp was made (``irl bench`` reads them); work done
+        in other processes gives its own count of ``env_steps``."""
         outputs = digests(self.files.outputs, self.paths.root)
         cost = {
             "wall_s": round(time.perf_counter() - self._started, 3),
-            "env_steps": env_steps() - self._steps_before,
+            "env_steps": (steps_taken() - self._steps_before) if env_steps is None else env_steps,
         }
         record = {"layout": ARTIFACT_LAYOUT, "inputs": self.inputs, "outputs": outputs, "cost": cost}
         write_json(self.paths.stamp(self.stage), record)

@@ -6,14 +6,20 @@ iterations, and :class:`~irl.pipeline.shared_work.SharedWork` the work methods s
 them together and writes ``history.json`` and ``irl/summary.json``.
 """
 
+import dataclasses
+import multiprocessing
+import shutil
+import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any, cast
 
 import numpy as np
 
 from common.files import to_json, write_if_changed
 from common.records import write_record
+from experts.envs import env_steps
 from irl.config import Config
 from irl.maths.loop import LoopResult, run_irl
 from irl.maths.methods import UNIFORM_MIXTURE, Method
@@ -33,9 +39,24 @@ from irl.pipeline.wiring import feature_map_of, true_weights
 def run_learn(job: StageJob) -> None:
     """The IRL loop of ``job.method``, resumed where its inputs allow; then the summary, once every
     method of [irl] methods has a history."""
+    config, paths, method = job.config, job.paths, cast(Method, job.method)
+    expert = load_expert_features(config, paths)
+    start = time.perf_counter()
+    result = _run_loop(job, expert, config.irl.max_iterations)
+    record = history_record(method, config, expert, result, time.perf_counter() - start)
+    write_record(paths.history(method), record)
+    caveat = f" (below the noise floor {record.noise_floor:.4f} of mu_E)"
+    caveat = caveat if record.final_t_below_noise_floor else ""
+    outcome = f"{result.stop_reason} with t = {result.final_t:.4f}{caveat}"
+    job.log(f"learn {method}: {outcome} -> {paths.history(method)}")
+    write_irl_summary(config, paths)
+
+
+def _run_loop(job: StageJob, expert: dict[str, Any], max_iterations: int) -> LoopResult:
+    """Resume the loop of ``job.method`` and run it to ``max_iterations`` apprentices (or convergence),
+    committing every iteration as it finishes."""
     config, paths, log = job.config, job.paths, job.log
     method = cast(Method, job.method)  # a name [irl] methods was checked against
-    expert = load_expert_features(config, paths)
     mu_expert = np.asarray(expert["mu"], dtype=np.float64)
     store = IterationStore(paths, method)
     steps = ApprenticeSteps(config, method, mu_expert, store, log)
@@ -52,26 +73,60 @@ def run_learn(job: StageJob) -> None:
         distance = np.linalg.norm(mu_expert - iteration.mu)
         log(f"learn {method}: iteration {iteration.index} done, ||mu_E - mu|| = {distance:.4f}")
 
-    start = time.perf_counter()
     with steps.runner:
-        result = run_irl(
+        return run_irl(
             method=method,
             mu_expert=mu_expert,
             train_apprentice=steps.train_apprentice,
             estimate_mu=steps.estimate_mu,
             epsilon=config.irl.epsilon,
-            max_iterations=config.irl.max_iterations,
+            max_iterations=max_iterations,
             done=done,
             on_iteration=commit,
             constant_mu=1.0 - config.features.gamma**config.run.horizon,
         )
-    record = history_record(method, config, expert, result, time.perf_counter() - start)
-    write_record(paths.history(method), record)
-    caveat = f" (below the noise floor {record.noise_floor:.4f} of mu_E)"
-    caveat = caveat if record.final_t_below_noise_floor else ""
-    outcome = f"{result.stop_reason} with t = {result.final_t:.4f}{caveat}"
-    log(f"learn {method}: {outcome} -> {paths.history(method)}")
-    write_irl_summary(config, paths)
+
+
+#: The methods whose first w is mu_E - mu^(0), so their first apprentice is one training run.
+FIRST_APPRENTICE_SHARED = ("max-margin", "projection")
+
+
+def run_learn_side_by_side(jobs: list[StageJob], processes: int) -> dict[str, int]:
+    """The loops of ``jobs`` (one method each) in ``processes`` spawned processes at once; the env steps
+    each took. The work the methods share is done first, once: mu^(0) and, for max-margin and
+    projection, their common first apprentice, by the first such job in this process. Each loop then
+    resumes from what is on disk exactly as a sequential run would reuse it, so the histories are
+    those of a sequential run."""
+    if any(job.force for job in jobs):  # --force: redo every loop and the shared work, once, here
+        shutil.rmtree(jobs[0].paths.root / "irl" / "shared", ignore_errors=True)
+        for job in jobs:
+            shutil.rmtree(job.paths.method_dir(str(job.method)), ignore_errors=True)
+        jobs = [dataclasses.replace(job, force=False) for job in jobs]
+    first = next((job for job in jobs if job.method in FIRST_APPRENTICE_SHARED), jobs[0])
+    budget = 1 if first.method in FIRST_APPRENTICE_SHARED else 0  # MWAL's beta depends on its budget
+    before = env_steps()
+    if budget:
+        first.log(f"learn {first.method}: the first apprentice, shared with the other methods")
+        _run_loop(first, load_expert_features(first.config, first.paths), budget)
+    here = {str(first.method): env_steps() - before}
+    resumed = [dataclasses.replace(job, log=_log_to_stderr) for job in jobs]
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
+        counts = pool.map(_learn_in_child, resumed)
+        return {str(j.method): n + here.get(str(j.method), 0) for j, n in zip(jobs, counts, strict=True)}
+
+
+def _learn_in_child(job: StageJob) -> int:
+    """One method's :func:`run_learn` in a spawned process; the env steps it took."""
+    import torch
+
+    torch.set_num_threads(1)
+    run_learn(job)
+    return env_steps()
+
+
+def _log_to_stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
 
 
 def history_record(
