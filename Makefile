@@ -54,7 +54,7 @@ SEEDS ?= 0-4
 sweep: | $(INSTALLED)
 	$(IRL) sweep --config $(CONFIG) --run-dir $(RUN) --seeds $(SEEDS)
 
-## test     : the fast suite: unit tests and one smoke pipeline (under 3 minutes on 2 cores)
+## test     : the fast suite: unit tests and one smoke pipeline (about 4 minutes on 2 cores)
 test: | $(INSTALLED)
 	$(VENV)/bin/python -m pytest
 
