@@ -38,13 +38,16 @@ def prepare_run(run_dir: Path, config_path: Path | None, overrides: list[str]) -
     return config, paths
 
 
-def _stamps(stage: Stage, config: Config, paths: RunPaths, methods: list[str] | None) -> list[StageStamp]:
-    if not stage.per_method:
-        return [StageStamp(stage.name, stage_files(stage, config, paths), paths)]
-    return [
-        StageStamp(f"{stage.name} {m}", stage_files(stage, config, paths, m), paths)
-        for m in (methods or config.irl.methods)
-    ]
+def _methods(stage: Stage, config: Config, methods: list[str] | None) -> list[str | None]:
+    """The methods a stage keeps a stamp for: each asked for (default every one of [irl] methods) for a
+    per-method stage, else the stage itself (None)."""
+    return list(methods or config.irl.methods) if stage.per_method else [None]
+
+
+def _stamp(stage: Stage, config: Config, paths: RunPaths, method: str | None) -> StageStamp:
+    """The stamp of ``stage`` (of one of its methods), its input digests taken now."""
+    name = stage.name if method is None else f"{stage.name} {method}"
+    return StageStamp(name, stage_files(stage, config, paths, method), paths)
 
 
 def needed(stage: Stage) -> list[Stage]:
@@ -56,12 +59,14 @@ def needed(stage: Stage) -> list[Stage]:
 
 
 def check_needs(stage: Stage, config: Config, paths: RunPaths) -> None:
-    """A one-line error naming the first earlier stage whose output is missing."""
+    """A one-line error naming the first earlier stage whose output is missing (existence only: no
+    digest is taken)."""
     for earlier in needed(stage):
-        for stamp in _stamps(earlier, config, paths, None):
-            missing = next((p for p in stamp.files.outputs if not p.exists()), None)
+        for method in _methods(earlier, config, None):
+            outputs = stage_files(earlier, config, paths, method).outputs
+            missing = next((p for p in outputs if not p.exists()), None)
             if missing is not None:
-                command = stamp.stage.replace(" ", " --method ")  # learn max-margin
+                command = earlier.name if method is None else f"{earlier.name} --method {method}"
                 raise UserError(f"{missing} does not exist; run `irl {command}` first")
 
 
@@ -75,26 +80,26 @@ def run_stage(
     """
     stage = BY_NAME[name]
     check_needs(stage, config, paths)
-    stale = []
-    for stamp in _stamps(stage, config, paths, methods):
+    stale: list[str | None] = []
+    for method in _methods(stage, config, methods):
+        stamp = _stamp(stage, config, paths, method)
         if not force and stamp.state() == "up to date":
             stamp.say_up_to_date(log)
         else:
-            stale.append(stamp)
+            stale.append(method)
     if not stale:
         return
     processes = min(config.compute.method_processes, len(stale))
     if stage.load_side_by_side is not None and processes > 1:
-        stamps = [StageStamp(checked.stage, checked.files, paths) for checked in stale]
-        jobs = [StageJob(config, paths, force, log, s.inputs, s.stage.partition(" ")[2]) for s in stamps]
+        stamps = [_stamp(stage, config, paths, m) for m in stale]
+        jobs = [StageJob(config, paths, force, log, s.inputs, m) for m, s in zip(stale, stamps, strict=True)]
         steps = stage.load_side_by_side()(jobs, processes)
-        for stamp, job in zip(stamps, jobs, strict=True):
-            stamp.record(env_steps=steps[str(job.method)])
+        for stamp, method in zip(stamps, stale, strict=True):
+            stamp.record(env_steps=steps[str(method)])
         return
     function = stage.load()
-    for checked in stale:
-        stamp = StageStamp(checked.stage, checked.files, paths)
-        method = checked.stage.partition(" ")[2] or None
+    for method in stale:
+        stamp = _stamp(stage, config, paths, method)
         function(StageJob(config, paths, force, log, stamp.inputs, method))
         stamp.record()
 
@@ -112,4 +117,5 @@ def stage_status(config: Config, paths: RunPaths, pipeline_only: bool = False) -
     """Each stamp's state under the same rule the runner skips by (of the pipeline's stages only, or
     of every stage)."""
     stages = PIPELINE if pipeline_only else STAGES
-    return {stamp.stage: stamp.state() for stage in stages for stamp in _stamps(stage, config, paths, None)}
+    stamps = [_stamp(stage, config, paths, m) for stage in stages for m in _methods(stage, config, None)]
+    return {stamp.stage: stamp.state() for stamp in stamps}

@@ -96,6 +96,15 @@ def _task_only_files(config: Config, paths: RunPaths) -> tuple[Path, ...]:
     return (paths.task_only_metrics,) + ((paths.task_only_model,) if config.run_style.active else ())
 
 
+def _history(paths: RunPaths, method: str) -> tuple[Path, ...]:
+    return (paths.history(method),)
+
+
+def _every_method(method_outputs: Callable[[RunPaths, str], tuple[Path, ...]]) -> Files:
+    """A per-method stage's outputs: those of every method of ``[irl] methods``."""
+    return lambda config, paths: tuple(p for m in config.irl.methods for p in method_outputs(paths, m))
+
+
 @dataclass(frozen=True)
 class Stage:
     """One stage: what it is called and does, what it reads and writes, and the function that runs it."""
@@ -117,10 +126,15 @@ class Stage:
     extra_inputs: Files = lambda config, paths: ()
     #: part of ``irl pipeline`` and ``make run`` (else run on its own: minutes of training)
     in_pipeline: bool = True
-    #: one stamp (and one sweep task) per method of ``[irl] methods``
-    per_method: bool = False
+    #: a per-method stage: what one method writes; one stamp (and one sweep task) per method of
+    #: ``[irl] methods``, and ``outputs`` are every method's
+    method_outputs: Callable[[RunPaths, str], tuple[Path, ...]] | None = None
     #: a per-method stage's way of running its methods side by side (``[compute] method_processes``)
     load_side_by_side: Callable[[], SideBySide] | None = None
+
+    @property
+    def per_method(self) -> bool:
+        return self.method_outputs is not None
 
 
 STAGES: tuple[Stage, ...] = (
@@ -172,10 +186,10 @@ STAGES: tuple[Stage, ...] = (
         "run the IRL loop of each method (resumable)",
         _load_learn,
         sections=("run", "expert.style", "style", "demos.goal_region", "features", "irl", "apprentice"),
-        outputs=lambda config, paths: tuple(paths.history(m) for m in config.irl.methods),
+        outputs=_every_method(_history),
         target="irl/summary.json",
         needs=("features",),
-        per_method=True,
+        method_outputs=_history,
         load_side_by_side=_load_learn_side_by_side,
     ),
     Stage(
@@ -223,18 +237,6 @@ BY_NAME: dict[str, Stage] = {stage.name: stage for stage in STAGES}
 PIPELINE: tuple[Stage, ...] = tuple(stage for stage in STAGES if stage.in_pipeline)
 
 
-def stage_sections() -> dict[str, tuple[str, ...]]:
-    """Each stage's parameter file, by the config sections it holds."""
-    return {stage.name: stage.sections for stage in STAGES}
-
-
-def stamp_names(stage: Stage, config: Config, methods: list[str] | None = None) -> list[str]:
-    """The stamps of ``stage``: one, or one per method (``learn max-margin``) for a per-method stage."""
-    if not stage.per_method:
-        return [stage.name]
-    return [f"{stage.name} {m}" for m in (methods or config.irl.methods)]
-
-
 def stage_files(stage: Stage, config: Config, paths: RunPaths, method: str | None = None) -> StageFiles:
     """What one stamp of ``stage`` digests: its parameter file, the outputs of the stages it reads and
     its extra inputs; its own outputs (one method's history for a per-method stage)."""
@@ -243,7 +245,11 @@ def stage_files(stage: Stage, config: Config, paths: RunPaths, method: str | Non
     for other in upstream:
         inputs += other.outputs(config, paths)
     inputs += stage.extra_inputs(config, paths)
-    outputs = (paths.history(method),) if method is not None else stage.outputs(config, paths)
+    if method is None:
+        outputs = stage.outputs(config, paths)
+    else:
+        assert stage.method_outputs is not None, f"{stage.name} is not a per-method stage"
+        outputs = stage.method_outputs(paths, method)
     return StageFiles(tuple(dict.fromkeys(inputs)), outputs)
 
 

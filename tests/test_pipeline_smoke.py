@@ -323,12 +323,11 @@ def test_transfer_weights_by_each_rule():
 def test_the_yardstick_agent_learns_the_true_reward_up_to_scale(name):
     from features import LinearReward
     from irl.config import load_config
-    from irl.pipeline.transfer import true_reward_weights
-    from irl.pipeline.wiring import feature_map_of
+    from irl.pipeline.wiring import feature_map_of, true_weights
 
     config = load_config(ROOT / "configs" / name)
     feature_map = feature_map_of(config)
-    reward = LinearReward.for_apprentice(feature_map, true_reward_weights(config))
+    reward = LinearReward.for_apprentice(feature_map, true_weights(config)[0])
     rng = np.random.default_rng(0)
     desired = rng.uniform([-0.15, -0.15, 0.0], [0.15, 0.15, 0.3], size=(2000, 3))
     achieved = desired + rng.normal(scale=0.08, size=desired.shape)
@@ -337,7 +336,7 @@ def test_the_yardstick_agent_learns_the_true_reward_up_to_scale(name):
         true = style.true_reward(achieved, desired, threshold=0.05)
     else:
         true = -(np.linalg.norm(achieved - desired, axis=-1) >= 0.05).astype(float)  # the env's reward
-    scale = np.linalg.norm(true_reward_weights(config))
+    scale = np.linalg.norm(true_weights(config)[0])
     assert (true == 0).any() and (true < -1).any() == style.active  # both kinds of state are drawn
     np.testing.assert_allclose(reward(achieved, desired) * scale, true, atol=1e-12)
 

@@ -58,7 +58,7 @@ class ApprenticeSteps:
         assert self.shared is not None
         reward = LinearReward.for_apprentice(self.feature_map, w)
         parent = self.warm_start_parent(w)
-        model_file = self.store.staging(index).folder / APPRENTICE_MODEL
+        model_file = self.store.staged_model(index)
         parent_model = None if parent is None else self.store.model(parent)
         shared = self.shared.entry(
             "apprentice",
@@ -104,8 +104,7 @@ class ApprenticeSteps:
         the shared work when another method has rolled out the same policy on the same seeds."""
         assert self.shared is not None
         run = self.config.run
-        pending = self.store.staging(index)
-        model_file = pending.folder / APPRENTICE_MODEL
+        pending, model_file = self.store.staging(index), self.store.staged_model(index)
         policy: PolicySpec = Random((run.seed, Stream.MU_ROLLOUTS)) if index == 0 else Saved(model_file)
         shared = self.shared.entry(
             "mu", index=index, policy="random" if index == 0 else behaviour_digest(model_file)

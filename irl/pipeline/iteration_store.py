@@ -57,10 +57,12 @@ class IterationStore:
             self.pending[index] = Pending(make_staging_dir(self.paths.iteration_dir(self.method, index)))
         return self.pending[index]
 
+    def staged_model(self, index: int) -> Path:
+        """Where apprentice ``index``'s model waits until its iteration is committed."""
+        return self.staging(index).folder / APPRENTICE_MODEL
+
     def model(self, index: int) -> Path:
-        """Apprentice ``index``'s model: in its staging folder until committed."""
-        if index in self.pending:
-            return self.pending[index].folder / APPRENTICE_MODEL
+        """The model of a committed apprentice."""
         return self.paths.apprentice_model(self.method, index)
 
     def random_episodes_file(self) -> Path:

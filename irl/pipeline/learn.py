@@ -93,8 +93,8 @@ FIRST_APPRENTICE_SHARED = ("max-margin", "projection")
 
 def run_learn_side_by_side(jobs: list[StageJob], processes: int) -> dict[str, int]:
     """The loops of ``jobs`` (one method each) in ``processes`` spawned processes at once; the env steps
-    each took. The work the methods share is done first, once: mu^(0) and, for max-margin and
-    projection, their common first apprentice, by the first such job in this process. Each loop then
+    each took. The work max-margin and projection share, mu^(0) and their common first apprentice, is
+    done first, once, by the first of them in this process. Each loop then
     resumes from what is on disk exactly as a sequential run would reuse it, so the histories are
     those of a sequential run."""
     if any(job.force for job in jobs):  # --force: redo every loop and the shared work, once, here
@@ -102,13 +102,13 @@ def run_learn_side_by_side(jobs: list[StageJob], processes: int) -> dict[str, in
         for job in jobs:
             shutil.rmtree(job.paths.method_dir(str(job.method)), ignore_errors=True)
         jobs = [dataclasses.replace(job, force=False) for job in jobs]
-    first = next((job for job in jobs if job.method in FIRST_APPRENTICE_SHARED), jobs[0])
-    budget = 1 if first.method in FIRST_APPRENTICE_SHARED else 0  # MWAL's beta depends on its budget
+    # MWAL shares only mu^(0), and its beta depends on its budget: its loop is never run short.
+    first = next((job for job in jobs if job.method in FIRST_APPRENTICE_SHARED), None)
     before = env_steps()
-    if budget:
+    if first is not None:
         first.log(f"learn {first.method}: the first apprentice, shared with the other methods")
-        _run_loop(first, load_expert_features(first.config, first.paths), budget)
-    here = {str(first.method): env_steps() - before}
+        _run_loop(first, load_expert_features(first.config, first.paths), max_iterations=1)
+    here = {str(first.method): env_steps() - before} if first is not None else {}
     resumed = [dataclasses.replace(job, log=_log_to_stderr) for job in jobs]
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:

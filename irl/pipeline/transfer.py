@@ -56,11 +56,6 @@ def transfer_weights(history: HistoryRecord, rule: str) -> tuple[list[int], np.n
     return [index], trained[index]
 
 
-def true_reward_weights(config: Config) -> np.ndarray:
-    """w* of the run's true reward (:func:`~irl.pipeline.wiring.true_weights`): the yardstick's w."""
-    return true_weights(config)[0]
-
-
 def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
     """Everything a transferred agent depends on, as a digest: a finished agent is reused only if equal."""
     sections = config.to_dict()
@@ -146,7 +141,7 @@ def run_transfer(job: StageJob) -> None:
     rewards = {
         m: transfer_weights(load_history(paths.history(m), m), config.transfer.reward) for m in methods
     }
-    rewards[TRUE_REWARD_AGENT] = ([], true_reward_weights(config))
+    rewards[TRUE_REWARD_AGENT] = ([], true_weights(config)[0])  # the yardstick: w* of the true reward
     agents = []
     for env_id in config.transfer.envs:  # one pool of rollout workers per env, for all its agents
         with rollout_runner(config, env_id=env_id) as runner:
