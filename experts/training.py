@@ -18,6 +18,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.td3.policies import MultiInputPolicy
 
 from common.errors import NumericalError, UserError
 from common.files import atomic_path
@@ -43,6 +44,19 @@ class _PolicyWarmup:
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "random_warmup"]  # type: ignore[misc]
+
+
+class _Policy(MultiInputPolicy):
+    """TD3's policy, switching train/eval mode only when it changes.
+
+    SB3 sets the mode twice per env step (``predict`` and ``train``), each a walk over every submodule
+    (about a tenth of a training step here); these networks have no dropout or batch norm, so the mode
+    changes nothing they compute.
+    """
+
+    def set_training_mode(self, mode: bool) -> None:
+        if mode != self.training:
+            super().set_training_mode(mode)
 
 
 class _TD3(_PolicyWarmup, TD3):
@@ -184,7 +198,7 @@ def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
         raise UserError(f"unknown algorithm {settings.algo!r}; choose one of {', '.join(ALGORITHMS)}")
     torch.set_num_threads(1)  # one thread is fastest for these small networks, and deterministic
     return ALGORITHMS[settings.algo](
-        "MultiInputPolicy",
+        _Policy,
         env,
         learning_rate=settings.learning_rate,
         buffer_size=settings.buffer_size,

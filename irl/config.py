@@ -23,6 +23,7 @@ RL_ALGOS = ("td3", "ddpg")
 HER_STRATEGIES = ("future", "final", "episode")
 NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
 TRANSFER_REWARDS = ("mean", "largest-lambda", "last")
+EVALUATED_APPRENTICES = ("mixtures", "all")
 
 
 def _spec(default: Any, allowed: str, check: Callable[[Any], bool], doc: str) -> Any:
@@ -261,6 +262,13 @@ class EvaluateConfig:
     """[evaluate]: scoring on the true task."""
 
     episodes: int = _positive_int(200, "deterministic episodes per policy")
+    apprentices: str = _choice(
+        "mixtures",
+        EVALUATED_APPRENTICES,
+        "which apprentices play the evaluation episodes: those that play in their method's mixture (the "
+        "others are scored on the episodes of their mu estimate; under a [demos] goal_region all play), "
+        "or all",
+    )
 
 
 @dataclass

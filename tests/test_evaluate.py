@@ -8,7 +8,7 @@ from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
 from experts.training import AgentSettings, save_model, train
 from irl.bench import mixture_episodes
-from irl.pipeline.evaluate import mixture_of
+from irl.pipeline.evaluate import mixture_draw, mixture_of
 from tests.conftest import TINY
 
 
@@ -27,7 +27,7 @@ def test_a_mixture_from_its_components_episodes_equals_rolling_it_out(tmp_path):
     with RolloutRunner("PandaReach-v3", 20, n_envs=8) as runner:
         rolled = mixture_episodes(runner, policies, lam, seeds, np.random.default_rng(5))
         components = [runner.run(p, seeds) for p in policies]
-    drawn = mixture_of(components, lam, np.random.default_rng(5))
+    drawn = mixture_of(components, mixture_draw(lam, len(seeds), np.random.default_rng(5)))
     for name, array in rolled.arrays().items():
         np.testing.assert_allclose(drawn.arrays()[name], array, atol=1e-6, err_msg=name)
     assert 0 < (drawn.action[:, 0] == components[0].action[:, 0]).all(axis=1).sum() < len(seeds)  # both used

@@ -101,7 +101,7 @@ def test_report_table_lists_every_policy(smoke_run):
         sum(r.startswith("| max-margin/mixture") or r.startswith("| projection/mixture") for r in baselines)
         == 2
     )
-    assert [r.split(" | ")[0][2:] for r in rows[1:]] == list(evaluation["policies"])
+    assert [r.split(" | ")[0][2:].removesuffix(" \u2020") for r in rows[1:]] == list(evaluation["policies"])
     expert_row = next(r for r in rows if r.startswith("| expert |"))
     assert re.search(r"\| 1\.000 \(0\.\d{3}-1\.000\) \|", expert_row)
     assert html.count("data:image/png;base64,") == 5 and "<table>" in html
@@ -375,3 +375,41 @@ def _status(run):
         capture_output=True, text=True, cwd=ROOT, check=True,
     )  # fmt: skip
     return done.stderr.strip().splitlines()
+
+
+def test_an_apprentice_outside_its_mixture_is_scored_on_its_mu_episodes_unless_all_are_asked(
+    smoke_run, tmp_path
+):
+    from experts.episodes import load_episodes
+
+    run = _own_copy(smoke_run, tmp_path)
+    before = json.loads((run / "evaluation.json").read_text())["policies"]
+    history_file = run / "irl/max-margin/history.json"
+    history = json.loads(history_file.read_text())
+    history["mixture"]["lambda"] = [1.0, 0.0]  # apprentice 2 now plays no episode of the mixture
+    history_file.write_text(json.dumps(history))
+    assert main(["evaluate", "--run-dir", str(run)]) == 0
+    policies = json.loads((run / "evaluation.json").read_text())["policies"]
+    first, second = policies["max-margin/apprentice_1"], policies["max-margin/apprentice_2"]
+    assert (
+        first["scored_on"] == "evaluation"
+        and first["success_rate"] == before["max-margin/apprentice_1"]["success_rate"]
+    )
+    assert second["scored_on"] == "mu"
+    own = load_episodes(run / "irl/max-margin/iter_002/mu_episodes.npz", "")
+    assert len(own) == 8 and second["success_rate"] == float(own.final_success.mean())
+    np.testing.assert_allclose(second["mu"], history["iterations"][2]["mu"], atol=1e-12)  # the loop's own
+    assert policies["max-margin/mixture"]["success_rate"] == first["success_rate"]  # lambda = (1, 0)
+    assert main(["report", "--run-dir", str(run)]) == 0
+    markdown = (run / "report/report.md").read_text()
+    assert "| max-margin/apprentice_2 \u2020 |" in markdown and "| max-margin/apprentice_1 |" in markdown
+    assert "\u2020 An apprentice in no mixture is scored on the episodes" in markdown
+    assert main(["evaluate", "--run-dir", str(run), "--set", "evaluate.apprentices=all"]) == 0
+    policies = json.loads((run / "evaluation.json").read_text())["policies"]
+    assert {entry.get("scored_on") for name, entry in policies.items() if "apprentice_" in name} == {
+        "evaluation"
+    }
+    assert (
+        policies["max-margin/apprentice_2"]["success_rate"]
+        == before["max-margin/apprentice_2"]["success_rate"]
+    )

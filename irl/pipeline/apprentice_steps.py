@@ -17,8 +17,8 @@ from experts.training import EarlyStop, save_model, train
 from features import LinearReward, estimate_feature_expectations
 from irl.config import Config
 from irl.pipeline.freshness import Log
-from irl.pipeline.iteration_store import RANDOM_EPISODES, IterationStore
-from irl.pipeline.rundir import APPRENTICE_MODEL
+from irl.pipeline.iteration_store import IterationStore
+from irl.pipeline.rundir import APPRENTICE_MODEL, MU_EPISODES
 from irl.pipeline.shared_work import SharedWork
 from irl.pipeline.wiring import agent_settings, feature_map_of, features_of, rollout_runner
 
@@ -112,8 +112,7 @@ class ApprenticeSteps:
         if (shared / "mu.json").is_file():
             record = read_json(shared / "mu.json", "shared mu", "learn --force")
             pending.mu_wall_s = 0.0
-            if index == 0 and self.reuse > 0:
-                pending.random_episodes = load_episodes(shared / RANDOM_EPISODES, "rerun `irl learn --force`")
+            pending.mu_episodes = load_episodes(shared / MU_EPISODES, "rerun `irl learn --force`")
             return np.asarray(record["mu"]), np.asarray(record["stderr"])
         seeds = episode_seeds(Stream.MU_ROLLOUTS, run.seed, self.config.irl.mu_episodes, salt=index)
         started = time.perf_counter()
@@ -122,12 +121,9 @@ class ApprenticeSteps:
             features_of(episodes, self.feature_map), self.config.features.gamma
         )
         pending.mu_wall_s = round(time.perf_counter() - started, 3)
-        arrays = {}
-        if index == 0 and self.reuse > 0:
-            pending.random_episodes = episodes.take(slice(self.reuse))
-            arrays[RANDOM_EPISODES] = pending.random_episodes.arrays()
+        pending.mu_episodes = episodes
         record = {"mu": estimate.mu.tolist(), "stderr": estimate.stderr.tolist()}
-        SharedWork.publish(shared, {"mu.json": to_json(record)}, arrays=arrays)
+        SharedWork.publish(shared, {"mu.json": to_json(record)}, arrays={MU_EPISODES: episodes.arrays()})
         return estimate.mu, estimate.stderr
 
     def warm_start_parent(self, w: np.ndarray) -> int | None:
@@ -150,4 +146,5 @@ class ApprenticeSteps:
         """Iteration 0's random episodes, which start the buffer of an apprentice trained from scratch."""
         if self.reuse == 0:
             return None
-        return load_episodes(self.store.random_episodes_file(), "rerun with `irl learn --force`")
+        random = self.store.paths.mu_episodes(self.store.method, 0)
+        return load_episodes(random, "rerun with `irl learn --force`").take(slice(self.reuse))

@@ -26,19 +26,24 @@ from irl.pipeline.schemas import EvaluationRecord
 from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, rollout_runner
 
 
-def mixture_of(components: Sequence[Episodes], lam: np.ndarray, rng: Any) -> Episodes:
+def mixture_draw(lam: np.ndarray, episodes: int, rng: Any) -> np.ndarray:
+    """Which component plays each of the mixture's ``episodes`` episodes: drawn with probability lam (the
+    draws of :func:`irl.bench.mixture_episodes`, which plays them)."""
+    return rng.choice(len(lam), size=episodes, p=lam)
+
+
+def mixture_of(components: Sequence[Episodes], choice: np.ndarray) -> Episodes:
     """The mixture's episodes from its components' own episodes on the same seeds, with no new rollout.
 
-    Each episode is played by one component drawn with probability lam (the draws of
-    :func:`irl.bench.mixture_episodes`, which plays them); a deterministic policy plays the same
-    episode on the same seed, so that episode is the component's own.
+    A deterministic policy plays the same episode on the same seed, so episode e, played by component
+    ``choice[e]``, is that component's own; a component ``choice`` never names is not read.
     """
-    choice = rng.choice(len(components), size=len(components[0]), p=lam)
-    rows = np.arange(len(choice))
-    arrays = {
-        name: np.stack([getattr(c, name) for c in components])[choice, rows]
-        for name in Episodes.__dataclass_fields__
-    }
+    first = components[int(choice[0])]
+    arrays = {name: np.empty_like(array) for name, array in first.arrays().items()}
+    for j in np.unique(choice):
+        rows = choice == j
+        for name, array in components[int(j)].arrays().items():
+            arrays[name][rows] = array[rows]
     return Episodes(**arrays)
 
 
@@ -98,6 +103,8 @@ class Scoreboard:
         kept = ""
         if "style" in entry:
             kept = f", {self.style.name} violated in {entry['style']['violation_rate']:.1%}"
+        if extra.get("scored_on") == "mu":
+            kept += f" (on its {len(episodes)} mu episodes)"
         for part, scores in entry.get("goals", {}).items():
             kept += f", {part} goals {scores['success_rate']:.3f}"
         self.scores[name] = entry
@@ -115,22 +122,47 @@ class Scoreboard:
                 entry[f"normalised_{metric}"] = normalised(entry[metric], random[metric], expert[metric])
 
 
+def rolls_out_every_apprentice(config: Config) -> bool:
+    """Whether every apprentice gets the evaluation episodes, not only those in a mixture.
+
+    Under a [demos] goal_region the loop's mu episodes drew only the demonstrated goals, so they cannot
+    stand in for the evaluation's goals.
+    """
+    return config.evaluate.apprentices == "all" or config.demo_region is not None
+
+
 def _score_method(
     board: Scoreboard, runner: RolloutRunner, config: Config, paths: RunPaths, method: str, seeds: np.ndarray
 ) -> None:
-    """Every apprentice of ``method`` and its mixture."""
+    """Every apprentice of ``method`` and its mixture.
+
+    An apprentice that plays some of the mixture's episodes plays the evaluation seeds (those episodes are
+    its own); the others, whose scores only the per-iteration figures and the table's dagger rows show, are
+    scored on the episodes their mu was estimated from (``scored_on: "mu"``), unless
+    :func:`rolls_out_every_apprentice`.
+    """
     history = load_history(paths.history(method), method)
-    policies: dict[int, Saved] = {}
+    mixture = history.mixture
+    if not set(mixture.indices) <= {it.index for it in history.apprentices}:
+        raise UserError(f"{paths.history(method)}: its mixture names policies without a model; rerun learn")
+    lam = np.asarray(mixture.lam)
+    rng = stream_rng(Stream.EVALUATION, config.run.seed, salt=1 + list(config.irl.methods).index(method))
+    choice = mixture_draw(lam, len(seeds), rng)
+    playing = {mixture.indices[j] for j in np.unique(choice)}
     played: dict[int, Episodes] = {}
     steps: dict[int, int] = {}
     lineage_steps: dict[int, int] = {}
     for it in history.apprentices:
         index = it.index
-        policies[index] = Saved(paths.apprentice_model(method, index))
         steps[index] = it.metrics.get("timesteps", 0)
         # A warm-started apprentice also embodies the training of the one it started from.
         lineage_steps[index] = steps[index] + lineage_steps.get(it.metrics.get("warm_start_from", -1), 0)
-        played[index] = board.rollouts(runner, policies[index], seeds)
+        if index in playing or rolls_out_every_apprentice(config):
+            played[index] = board.rollouts(runner, Saved(paths.apprentice_model(method, index)), seeds)
+            scored_on = "evaluation"
+        else:
+            played[index] = load_episodes(paths.mu_episodes(method, index), "rerun `irl learn --force`")
+            scored_on = "mu"
         board.add(
             f"{method}/apprentice_{index}",
             "apprentice",
@@ -139,14 +171,9 @@ def _score_method(
             method=method,
             iteration=index,
             t=it.t,
+            scored_on=scored_on,
         )
-    mixture = history.mixture
-    if not all(i in policies for i in mixture.indices):
-        raise UserError(f"{paths.history(method)}: its mixture names policies without a model; rerun learn")
-    lam = np.asarray(mixture.lam)
-    methods = list(config.irl.methods)
-    rng = stream_rng(Stream.EVALUATION, config.run.seed, salt=1 + methods.index(method))
-    episodes = mixture_of([played[i] for i in mixture.indices], lam, rng)
+    episodes = mixture_of([played[i] for i in mixture.indices], choice)
     board.add(
         f"{method}/mixture",
         "mixture",

@@ -23,7 +23,7 @@ Digests = dict[str, str | None]
 
 #: The layout of the artifacts the stages write. A stamp of another layout (older code) is stale, so a
 #: run folder made before a change of layout is redone instead of failing on its files.
-ARTIFACT_LAYOUT = 2  # 2: typed records with schema_version
+ARTIFACT_LAYOUT = 3  # 2: typed records with schema_version; 3: every iteration keeps its mu episodes
 
 
 @dataclass(frozen=True)

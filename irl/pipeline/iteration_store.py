@@ -13,7 +13,7 @@ from experts.episodes import Episodes
 from irl.maths.iteration import Iteration
 from irl.pipeline.freshness import Digests, read_record
 from irl.pipeline.history import commit_iteration, load_iterations
-from irl.pipeline.rundir import APPRENTICE_MODEL, RunPaths
+from irl.pipeline.rundir import APPRENTICE_MODEL, MU_EPISODES, RunPaths
 
 
 @dataclass
@@ -22,11 +22,7 @@ class Pending:
 
     folder: Path  # renamed onto iter_NNN when the iteration is committed
     mu_wall_s: float | None = None
-    random_episodes: Episodes | None = None
-
-
-#: The first iteration-0 random rollouts, kept to seed the replay buffer of apprentices trained from scratch.
-RANDOM_EPISODES = "random_episodes.npz"
+    mu_episodes: Episodes | None = None
 
 
 class IterationStore:
@@ -65,13 +61,10 @@ class IterationStore:
         """The model of a committed apprentice."""
         return self.paths.apprentice_model(self.method, index)
 
-    def random_episodes_file(self) -> Path:
-        return self.paths.iteration_dir(self.method, 0) / RANDOM_EPISODES
-
     def commit(self, iteration: Iteration) -> None:
         """Write iteration ``i``'s files into its staging folder and rename it onto ``iter_NNN``."""
         pending = self.pending.pop(iteration.index)
         iteration.metrics["mu_wall_s"] = pending.mu_wall_s
-        if pending.random_episodes is not None:
-            write_npz(pending.folder / RANDOM_EPISODES, pending.random_episodes.arrays())
+        if pending.mu_episodes is not None:
+            write_npz(pending.folder / MU_EPISODES, pending.mu_episodes.arrays())
         commit_iteration(pending.folder, self.paths.iteration_dir(self.method, iteration.index), iteration)

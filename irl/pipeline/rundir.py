@@ -5,6 +5,9 @@ from pathlib import Path
 
 #: The file name of an apprentice's SB3 model inside its iteration folder.
 APPRENTICE_MODEL = "apprentice.zip"
+#: The episodes mu^(i) was estimated from. Iteration 0's (the random policy's) start the replay buffer of
+#: apprentices trained from scratch; an apprentice's own are its scores where evaluate does not roll it out.
+MU_EPISODES = "mu_episodes.npz"
 
 
 #: The yardstick agent's name where a method's would be (``transfer/<name>/<env>/``, its results'
@@ -86,6 +89,9 @@ class RunPaths:
 
     def apprentice_model(self, method: str, index: int) -> Path:
         return self.iteration_dir(method, index) / APPRENTICE_MODEL
+
+    def mu_episodes(self, method: str, index: int) -> Path:
+        return self.iteration_dir(method, index) / MU_EPISODES
 
     def method_inputs(self, method: str) -> Path:
         """Digests of the inputs the finished iterations of ``method`` were computed from."""

@@ -50,6 +50,26 @@ def columns(evaluation: EvaluationRecord) -> tuple[str, ...]:
     return COLUMNS[:3] + extra + COLUMNS[3:]
 
 
+#: Marks an apprentice scored on the episodes of its mu estimate instead of the evaluation episodes.
+MU_MARK = " †"
+
+
+def evaluation_lead(evaluation: EvaluationRecord) -> str:
+    """What the main table's scores were measured on."""
+    lead = (
+        f"True-task evaluation over {evaluation.episodes} deterministic episodes per policy on seeds "
+        "disjoint from training; success = end-effector within 5 cm of the goal at the last step. "
+        "Normalised scores are (score - random) / (expert - random)."
+    )
+    if any(entry.get("scored_on") == "mu" for entry in evaluation.policies.values()):
+        lead += (
+            f"{MU_MARK.strip()} An apprentice in no mixture is scored on the episodes the loop estimated its "
+            "mu from (the learn stage's mu seeds, fewer episodes, also disjoint from training): only the "
+            'per-iteration figures use it (`[evaluate] apprentices = "all"` rolls it out too).'
+        )
+    return lead
+
+
 def table_rows(evaluation: EvaluationRecord) -> list[list[str]]:
     """One row of formatted cells per policy, in the order expert, random, apprentices, mixtures."""
     rows = []
@@ -68,7 +88,7 @@ def table_rows(evaluation: EvaluationRecord) -> list[list[str]]:
                 style.append(f"{kept['min_clearance']:.3f}")
         rows.append(
             [
-                name,
+                name + (MU_MARK if entry.get("scored_on") == "mu" else ""),
                 f"{entry['success_rate']:.3f} ({lo:.3f}-{hi:.3f})",
                 f"{entry['mean_return']:.2f} ({rlo:.2f} to {rhi:.2f})",
                 *style,
@@ -205,9 +225,7 @@ def markdown_document(
     parts = [
         "# Apprenticeship learning report",
         *([finding] if finding else []),
-        f"True-task evaluation over {evaluation.episodes} deterministic episodes per policy on seeds "
-        "disjoint from training; success = end-effector within 5 cm of the goal at the last step. "
-        "Normalised scores are (score - random) / (expert - random).",
+        evaluation_lead(evaluation),
         markdown_table(rows, columns(evaluation)),
         *_baselines_markdown(baselines),
         "## IRL runs",
@@ -235,9 +253,7 @@ def html_document(
     )
     return f"""{html_head("Apprenticeship learning report")}
 <h1>Apprenticeship learning report</h1>{lead}
-<p>True-task evaluation over {evaluation.episodes} deterministic episodes per policy on seeds disjoint from
-training; success = end-effector within 5 cm of the goal at the last step. Normalised scores are
-(score - random) / (expert - random).</p>
+<p>{esc(evaluation_lead(evaluation))}</p>
 {html_table(rows, columns(evaluation))}
 {_baselines_html(baselines)}
 <h2>IRL runs</h2><p>{esc(BOUNDS_NOTE)}</p><ul>{"".join(f"<li>{esc(s)}</li>" for s in summary)}</ul>
