@@ -47,16 +47,15 @@ class _PolicyWarmup:
 
 
 class _Policy(MultiInputPolicy):
-    """TD3's policy, switching train/eval mode only when it changes.
+    """TD3's policy without SB3's train/eval switching, which only the flag keeps.
 
-    SB3 sets the mode twice per env step (``predict`` and ``train``), each a walk over every submodule
-    (about a tenth of a training step here); these networks have no dropout or batch norm, so the mode
-    changes nothing they compute.
+    SB3 switches the mode twice per env step (``predict`` and ``train``), each a walk over every
+    submodule; these networks (linear layers and ReLUs, no dropout or batch norm) compute the same in
+    both modes.
     """
 
     def set_training_mode(self, mode: bool) -> None:
-        if mode != self.training:
-            super().set_training_mode(mode)
+        self.training = mode
 
 
 class _TD3(_PolicyWarmup, TD3):
@@ -214,7 +213,8 @@ def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
             "n_sampled_goal": settings.her_k,
             "goal_selection_strategy": settings.her_strategy,
         },
-        policy_kwargs={"net_arch": list(settings.net_arch)},
+        # foreach: Adam's update in a few batched calls instead of one per tensor; the same arithmetic.
+        policy_kwargs={"net_arch": list(settings.net_arch), "optimizer_kwargs": {"foreach": True}},
         seed=seed,
         device="cpu",
         verbose=0,

@@ -197,3 +197,41 @@ def test_a_from_scratch_learner_still_explores_uniformly_before_learning_starts(
     obs = {k: buffer.observations[k][:50, 0] for k in ("observation", "achieved_goal", "desired_goal")}
     policy_actions = model.predict(obs, deterministic=True)[0]
     assert np.abs(buffer.actions[:50, 0] - policy_actions).max() > 0.5
+
+
+def test_the_projects_policy_and_optimiser_train_exactly_as_sb3s_stock_ones():
+    """No train/eval switching and foreach Adam save time and change no number."""
+    from stable_baselines3 import TD3, HerReplayBuffer
+
+    from experts.training import _action_noise, build_model, training_env
+
+    settings = AgentSettings(algo="td3", **TINY)
+
+    def stock(env):
+        return TD3(
+            "MultiInputPolicy",
+            env,
+            learning_rate=settings.learning_rate,
+            buffer_size=settings.buffer_size,
+            learning_starts=settings.learning_starts,
+            batch_size=settings.batch_size,
+            tau=settings.tau,
+            gamma=settings.gamma,
+            action_noise=_action_noise(settings, env.action_space),
+            replay_buffer_class=HerReplayBuffer,
+            replay_buffer_kwargs={"n_sampled_goal": settings.her_k, "goal_selection_strategy": "future"},
+            policy_kwargs={"net_arch": list(settings.net_arch)},
+            seed=3,
+            device="cpu",
+        )
+
+    trained = []
+    for build in (lambda env: build_model(settings, env, seed=3), stock):
+        model = build(training_env("PandaReach-v3", 20, Stream.APPRENTICE_TRAIN, 0))
+        model.learn(total_timesteps=settings.timesteps)  # one after the other: both draw noise from numpy
+        trained.append(model)
+    ours, theirs = trained
+    assert not {type(m).__name__ for m in ours.policy.modules()} & {"Dropout", "BatchNorm1d", "LayerNorm"}
+    assert ours.actor.optimizer.defaults["foreach"] and not theirs.actor.optimizer.defaults["foreach"]
+    for a, b in zip(ours.policy.parameters(), theirs.policy.parameters(), strict=True):
+        assert torch.equal(a, b)
