@@ -23,7 +23,7 @@ P := $(RUN)/params
 include mk/stages.mk
 .PHONY: $(STAGE_TARGETS)
 
-.PHONY: help install run status sweep test test-all lint bench generated
+.PHONY: help install run status sweep curve test test-all lint bench generated
 
 ## help     : list the targets
 help:
@@ -53,6 +53,11 @@ status: | $(INSTALLED)
 SEEDS ?= 0-4
 sweep: | $(INSTALLED)
 	$(IRL) sweep --config $(CONFIG) --run-dir $(RUN) --seeds $(SEEDS)
+
+## curve    : the demonstration curve: SEEDS x N demonstrations -> RUN/grid/demos.episodes=<n>/, RUN/sweep/
+N ?= 1,2,5,10,100
+curve: | $(INSTALLED)
+	$(IRL) sweep --config $(CONFIG) --run-dir $(RUN) --seeds $(SEEDS) --grid demos.episodes=$(N)
 
 ## test     : the fast suite: unit tests and one smoke pipeline (about 4 minutes on 2 cores)
 test: | $(INSTALLED)

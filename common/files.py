@@ -73,6 +73,15 @@ def write_if_changed(path: Path, text: str) -> bool:
     return True
 
 
+def copy_file(source: Path, target: Path) -> None:
+    """Copy ``source`` onto ``target`` atomically."""
+    try:
+        with atomic_path(target) as tmp:
+            shutil.copyfile(source, tmp)
+    except OSError as exc:
+        raise _write_error(target, exc) from exc
+
+
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     try:
         with atomic_path(path) as tmp, open(tmp, "wb") as handle:

@@ -40,13 +40,15 @@ def policy_inputs(obs: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def _split(episodes: int, fraction: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Episode indices for training and validation: whole episodes, so the held-out steps are unseen."""
-    held_out = max(1, round(episodes * fraction))
-    if held_out >= episodes:
-        raise UserError(
-            f"behaviour cloning needs at least 2 demonstration episodes to hold some out, got {episodes}; "
-            "raise [demos] episodes"
-        )
+    """Episode indices for training and validation: whole episodes, so the held-out steps are unseen.
+
+    ``round(episodes * fraction)`` episodes are held out; where that is none (1 or 2 episodes at the
+    default 0.2), none is: the fit then trains on every episode for a fixed number of epochs
+    (:func:`fit_bc`). Steps of one episode are too alike to validate each other.
+    """
+    if episodes < 1:
+        raise UserError("behaviour cloning needs at least 1 demonstration episode; raise [demos] episodes")
+    held_out = min(round(episodes * fraction), episodes - 1)
     order = rng.permutation(episodes)
     return np.sort(order[held_out:]), np.sort(order[:held_out])
 
@@ -61,7 +63,8 @@ def _network(inputs: int, net_arch: tuple[int, ...], outputs: int) -> torch.nn.S
 
 def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Fit the MLP on the demonstrations' (input, action) pairs; stop once the validation loss has not
-    improved for ``patience`` epochs, keeping the best epoch's weights.
+    improved for ``patience`` epochs, keeping the best epoch's weights. With too few episodes to hold one
+    out (:func:`_split`), train for ``epochs`` epochs and keep the last weights.
 
     Returns the policy's arrays (inputs' mean and scale, then each layer's weight and bias) and the
     training record: epochs run, the best epoch, its losses, transitions used and wall seconds.
@@ -90,17 +93,21 @@ def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray]
             loss.backward()
             optimiser.step()
         net.eval()
+        if not len(xv):  # nothing held out: the budget is the rule
+            best_loss, best_epoch = float("nan"), epoch
+            continue
         with torch.no_grad():
             val_loss = float(torch.nn.functional.mse_loss(net(xv), yv))
         if val_loss < best_loss:
             best_loss, best_epoch, best_state = val_loss, epoch, copy.deepcopy(net.state_dict())
         elif epoch - best_epoch >= settings.patience:
             break
-    if not np.isfinite(best_loss):
-        raise UserError("behaviour cloning diverged (non-finite loss); lower [bc] learning_rate")
-    net.load_state_dict(best_state)
+    if len(xv):
+        net.load_state_dict(best_state)
     with torch.no_grad():
         train_loss = float(torch.nn.functional.mse_loss(net(xt), yt))
+    if not np.isfinite(best_loss if len(xv) else train_loss):
+        raise UserError("behaviour cloning diverged (non-finite loss); lower [bc] learning_rate")
     arrays = {"input_mean": mean, "input_scale": scale}
     linears = [m for m in net if isinstance(m, torch.nn.Linear)]
     for i, layer in enumerate(linears):
@@ -110,7 +117,7 @@ def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray]
         "epochs": epoch,
         "best_epoch": best_epoch,
         "train_loss": train_loss,
-        "val_loss": best_loss,
+        "val_loss": best_loss if len(xv) else None,  # None: nothing held out, fixed epochs
         "train_transitions": len(xt),
         "val_transitions": len(xv),
         "train_episodes": len(train_eps),

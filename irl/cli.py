@@ -78,6 +78,13 @@ def _parser() -> argparse.ArgumentParser:
     commands["sweep"].add_argument(
         "--address", help="join the Ray cluster at host:port (default: RAY_ADDRESS, else a local one)"
     )
+    commands["sweep"].add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2",
+        help="a config key's values, each a cell of seed folders (grid/KEY=V/seeds/SEED); repeat: a product",
+    )
     return parser
 
 
@@ -113,13 +120,22 @@ def run(args: argparse.Namespace) -> None:
             run_bench(run_dir, False, args.out, _log)
         return None
     if args.stage == "sweep":
+        from irl.grid import parse_grid
         from irl.sweep import parse_seeds, run_sweep
 
         if args.config is None:
             raise UserError("irl sweep needs --config CONFIG, the experiment every seed runs")
-        seeds, run_dir = parse_seeds(args.seeds), _run_dir(args)
+        seeds, grid, run_dir = parse_seeds(args.seeds), parse_grid(args.grid), _run_dir(args)
         with folder_lock(run_dir, args.command_line):
-            run_sweep(args.config, run_dir, seeds, address=args.address, overrides=args.overrides, log=_log)
+            run_sweep(
+                args.config,
+                run_dir,
+                seeds,
+                address=args.address,
+                overrides=args.overrides,
+                log=_log,
+                grid=grid,
+            )
         return None
     overrides = args.overrides + _shortcut_overrides(args)
     if args.stage == "status":  # read-only: no lock, nothing recorded

@@ -186,6 +186,12 @@ class IrlConfig:
         "IRL methods the pipeline runs",
     )
     epsilon: float = _positive(0.02, "stop when the margin t <= epsilon")
+    noise_floor_factor: float = _non_negative(
+        1.0,
+        "a number",
+        "stop also when t <= this x ||stderr(mu_E)|| / sqrt(k), mu_E's noise along one direction (it grows "
+        "as demonstrations get fewer); 0: at epsilon only",
+    )
     max_iterations: int = _positive_int(4, "at most this many apprentices per method")
     mu_episodes: int = _positive_int(100, "rollouts per apprentice to estimate its mu")
 

@@ -5,9 +5,9 @@ all come through here, so every stage skips, stamps and names a missing prerequi
 from pathlib import Path
 
 from common.errors import UserError
-from common.files import write_if_changed
+from common.files import copy_file, write_if_changed, write_json
 from irl.config import Config, load_config, section_toml
-from irl.pipeline.freshness import Log, StageStamp
+from irl.pipeline.freshness import Log, StageStamp, read_record
 from irl.pipeline.job import StageJob
 from irl.pipeline.rundir import RunPaths
 from irl.stages import BY_NAME, PIPELINE, STAGES, Stage, stage_files
@@ -102,6 +102,28 @@ def run_stage(
         stamp = _stamp(stage, config, paths, method)
         function(StageJob(config, paths, force, log, stamp.inputs, method))
         stamp.record()
+
+
+def adopt_stage(name: str, config: Config, paths: RunPaths, source: RunPaths, log: Log) -> bool:
+    """Take a stage's outputs and stamp from another run folder where that stamp is up to date and was
+    made from exactly this run's inputs (a sweep's grid cells share one expert per seed); True if taken.
+
+    The copies are checked like any stamp afterwards, so a torn copy or a changed source leaves the
+    stage stale and it runs here after all.
+    """
+    stage = BY_NAME[name]
+    assert not stage.per_method, "a per-method stage is never shared"
+    mine, theirs = _stamp(stage, config, paths, None), _stamp(stage, config, source, None)
+    if mine.state() == "up to date" or theirs.state() != "up to date" or theirs.inputs != mine.inputs:
+        return False
+    record = read_record(source.stamp(mine.stage))
+    for output in stage_files(stage, config, paths).outputs:
+        copy_file(source.root / output.relative_to(paths.root), output)
+    write_json(paths.stamp(mine.stage), record)
+    taken = _stamp(stage, config, paths, None).state() == "up to date"
+    if taken:
+        log(f"{stage.name}: taken from {source.root} (the same inputs)")
+    return taken
 
 
 def run_pipeline(config: Config, paths: RunPaths, force: bool, log: Log) -> None:

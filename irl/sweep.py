@@ -22,16 +22,22 @@ from common.errors import UserError
 from common.files import read_json, write_json
 from common.lock import folder_lock
 from irl.config import load_config
+from irl.grid import Cell, cell_dir, check_cells, grid_cells
 from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log
 from irl.pipeline.records import load_evaluation, load_expert_metrics
 from irl.pipeline.rundir import RunPaths
-from irl.runner import load_run, prepare_run, run_stage, stage_status
+from irl.runner import adopt_stage, load_run, prepare_run, run_stage, stage_status
 from irl.stages import sweep_parts
 
 #: What the task of one seed records in its run folder when it ends.
 SEED_RESULT = "sweep_seed.json"
+#: Stages that the cells of a grid share within a seed (where their inputs are the same): one expert and
+#: one task-only agent per seed, so a curve over cells compares the same expert's demonstrations.
+CELL_SHARED_STAGES = ("expert", "task-only")
 CONNECT_TIMEOUT_S = 5.0
+#: The policies compared over seeds (an apprentice only as its method's closest or in its mixture).
+SWEPT_KINDS = ("expert", "random", "task-only", "bc", "mixture", "closest")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -58,13 +64,20 @@ def seed_dir(run_dir: Path, seed: int) -> Path:
 
 
 def run_seed_part(
-    config_path: str, run_dir: str, overrides: list[str], stages: list[str], *before: dict[str, Any]
+    config_path: str,
+    run_dir: str,
+    overrides: list[str],
+    stages: list[str],
+    share_from: str | None,
+    *before: dict[str, Any],
 ) -> dict[str, Any]:
     """Some stages of one seed's pipeline (a Ray task), once the parts it depends on (``before``) are done.
 
     ``stages`` are names of :data:`irl.stages.STAGES`, or ``learn:<method>`` for one method's loop. The
     task holds the seed folder's lock while it works: exclusively, or shared for a per-method part, so
-    the methods of one seed run side by side and nothing else writes there meanwhile. A failed part
+    the methods of one seed run side by side and nothing else writes there meanwhile. With
+    ``share_from`` (the same seed's folder in the grid's first cell) the stages of
+    :data:`CELL_SHARED_STAGES` are taken from there where their inputs are the same. A failed part
     passes its error on, so the seed reports the first problem it met, on one line. Progress goes to
     ``pipeline.log`` in the seed's folder, not to the sweep's terminal.
     """
@@ -82,6 +95,9 @@ def run_seed_part(
             config, paths = (load_run if per_method else prepare_run)(folder, Path(config_path), overrides)
             with open(folder / "pipeline.log", "a", encoding="utf-8") as handle:
                 log = lambda line: print(line, file=handle, flush=True)  # noqa: E731
+                if share_from is not None:
+                    for name in [n for n in CELL_SHARED_STAGES if n in stages]:  # in pipeline order
+                        adopt_stage(name, config, paths, RunPaths(Path(share_from)), log)
                 for stage in stages:
                     name, _, method = stage.partition(":")
                     run_stage(name, config, paths, False, log, [method] if method else None)
@@ -156,55 +172,90 @@ def run_sweep(
     address: str | None,
     overrides: Sequence[str],
     log: Log,
+    grid: dict[str, list[str]] | None = None,
     task: Callable[..., dict[str, Any]] = run_seed_part,
     num_cpus: int | None = None,
 ) -> dict[str, Any]:
-    """Run the pipeline of every unfinished seed on Ray, then write the sweep's summary and report.
+    """Run the pipeline of every unfinished seed (of every cell of ``grid``) on Ray, then write the
+    sweep's summary and report.
 
     ``task`` is the function each Ray task runs (:func:`run_seed_part`; tests wrap it to stop at a
     known point); ``num_cpus`` sizes a local cluster (default: the machine's cores).
     """
-    methods = load_config(config_path, list(overrides)).irl.methods  # a config error: once, before any task
-    per_seed = {s: seed_overrides(overrides, s) for s in seeds}
-    pending = [s for s in seeds if not _is_finished(config_path, seed_dir(run_dir, s), per_seed[s])]
-    for seed in sorted(set(seeds) - set(pending)):
-        log(f"sweep: seed {seed} is up to date")
-    results: dict[int, dict[str, Any]] = {}
+    cells = grid_cells(grid or {})
+    check_cells(config_path, overrides, cells)  # a config error: once, before any task
+    methods = load_config(config_path, list(overrides)).irl.methods
+    jobs = {(cell, s): seed_overrides([*overrides, *cell.overrides], s) for cell in cells for s in seeds}
+    folder = {(cell, s): seed_dir(cell_dir(run_dir, cell), s) for cell, s in jobs}
+    pending = [job for job, extra in jobs.items() if not _is_finished(config_path, folder[job], extra)]
+    for cell, seed in [job for job in jobs if job not in pending]:
+        log(f"sweep: {_label(cell, seed)} is up to date")
+    results: dict[tuple[Cell, int], dict[str, Any]] = {}
     if pending:
         start = time.perf_counter()
         with ray_cluster(address, num_cpus) as ray:
             part = ray.remote(num_cpus=1, max_retries=0)(task)
             # Absolute paths: a worker's working directory need not be the driver's.
-            config_file, root = str(config_path.resolve()), run_dir.resolve()
+            config_file = str(config_path.resolve())
             first, learns, last = sweep_parts(list(methods))
-            waiting = {}
-            for s in pending:
-                args = (config_file, str(seed_dir(root, s)), per_seed[s])
-                prep = part.remote(*args, first)
-                learned = [part.remote(*args, [stage], prep) for stage in learns]
-                waiting[part.remote(*args, last, prep, *learned)] = (s, [prep, *learned])
-            log(f"sweep: {len(pending)} seed(s) submitted to Ray ({ray.cluster_resources().get('CPU')} CPUs)")
+            waiting: dict[Any, tuple[tuple[Cell, int], list[Any]]] = {}
+            prepared: dict[tuple[Cell, int], Any] = {}
+            for cell, s in pending:  # the grid's first cell first: the others take its expert
+                source = (cells[0], s)
+                share = None if cell == cells[0] else str(folder[source].resolve())
+                after = [prepared[source]] if share and source in prepared else []
+                args = (config_file, str(folder[cell, s].resolve()), jobs[cell, s])
+                prepared[cell, s] = prep = part.remote(*args, first, share, *after)
+                learned = [part.remote(*args, [stage], None, prep) for stage in learns]
+                waiting[part.remote(*args, last, None, prep, *learned)] = ((cell, s), [prep, *learned])
+            cpus = ray.cluster_resources().get("CPU")
+            log(f"sweep: {len(pending)} seed(s) submitted to Ray ({cpus} CPUs)")
             while waiting:
                 [ready], _ = ray.wait(list(waiting), num_returns=1)
-                seed, earlier = waiting.pop(ready)
+                job, earlier = waiting.pop(ready)
                 try:
                     result = ray.get(ready)
                     result["wall_s"] = round(sum(r["wall_s"] for r in ray.get(earlier)) + result["wall_s"], 3)
                 except ray.exceptions.RayError as exc:  # a worker died: this seed fails, the rest go on
                     result = {"status": "failed", "error": str(exc).splitlines()[0], "wall_s": 0.0}
-                results[seed] = result
-                if seed_dir(run_dir, seed).is_dir():
-                    write_json(seed_dir(run_dir, seed) / SEED_RESULT, result)
+                results[job] = result
+                if folder[job].is_dir():
+                    write_json(folder[job] / SEED_RESULT, result)
                 outcome = "done" if result["status"] == "done" else f"failed: {result['error']}"
-                log(f"sweep: seed {seed} {outcome} ({result['wall_s']:.0f} s of work)")
+                log(f"sweep: {_label(*job)} {outcome} ({result['wall_s']:.0f} s of work)")
         log(f"sweep: {len(pending)} seed(s) ran in {time.perf_counter() - start:.0f} s")
-    summary = summarise_seeds({s: seed_dir(run_dir, s) for s in seeds}, results)
+    summaries = {
+        cell.name: summarise_seeds(
+            {s: folder[cell, s] for s in seeds}, {s: r for (c, s), r in results.items() if c == cell}
+        )
+        for cell in cells
+    }
+    summary = summaries[""] if not grid else grid_summary(grid, cells, summaries)
     write_json(run_dir / "sweep" / "summary.json", summary)
     from irl.report.sweep_report import write_sweep_report
 
     write_sweep_report(summary, run_dir / "sweep" / "report")
-    log(f"sweep: {summary['finished']} of {len(seeds)} seed(s) finished -> {run_dir / 'sweep'}")
+    finished = sum(cell_summary["finished"] for cell_summary in summaries.values())
+    log(f"sweep: {finished} of {len(jobs)} seed(s) finished -> {run_dir / 'sweep'}")
     return summary
+
+
+def _label(cell: Cell, seed: int) -> str:
+    return f"seed {seed}" + (f" of {cell.name}" if cell.name else "")
+
+
+def grid_summary(
+    grid: dict[str, list[str]], cells: list[Cell], summaries: dict[str, dict[str, Any]]
+) -> dict[str, Any]:
+    """``summary.json`` of a grid: its axes, and each cell's values and summary over seeds."""
+    return {
+        "grid": grid,
+        "seeds": next(iter(summaries.values()))["seeds"],
+        "cells": {
+            cell.name: {"values": {key: cell.value(key) for key in grid}, **summaries[cell.name]}
+            for cell in cells
+        },
+    }
 
 
 def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
@@ -224,7 +275,7 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
             **({"violation_rate": entry["style"]["violation_rate"]} if "style" in entry else {}),
         }
         for name, entry in evaluation.policies.items()
-        if entry["kind"] in ("expert", "random", "task-only", "mixture")
+        if entry["kind"] in SWEPT_KINDS
     }
     record["methods"] = {
         m: {
@@ -235,6 +286,9 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
         for m, s in summary.items()
     }
     record["env_steps"] = expert.timesteps + sum(s["apprentice_env_steps"] for s in summary.values())
+    record["noise_floor"] = float(
+        read_json(paths.expert_features, "expert features", "features")["noise_floor"]
+    )
     return record
 
 
@@ -282,10 +336,11 @@ def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]
             for m in methods
         },
         "env_steps": over([r["env_steps"] for r in done.values()]),
+        "noise_floor": over([r["noise_floor"] for r in done.values()]),
         "wall_s": over([r["wall_s"] for r in done.values()]),
         "per_seed": {str(s): r for s, r in records.items()},
     }
 
 
 def _policy_order(name: str) -> tuple[int, str]:
-    return ({"expert": 0, "random": 1, "task-only": 2}.get(name, 3), name)
+    return ({"expert": 0, "random": 1, "task-only": 2, "bc": 3}.get(name, 4), name)

@@ -71,3 +71,20 @@ def test_bc_without_demonstrations_is_one_line_and_exit_2(smoke_config, tmp_path
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "demos" in err and "irl demos" in err
     assert not (tmp_path / "run" / "bc").exists()
+
+
+@pytest.mark.parametrize("episodes", [1, 2])
+def test_too_few_episodes_to_hold_one_out_train_on_all_for_the_epoch_budget(demos, episodes):
+    settings = dataclasses.replace(SETTINGS, epochs=40, validation_fraction=0.2)
+    arrays, record = fit_bc(demos.take(slice(episodes)), settings)
+    assert record["train_episodes"] == episodes and record["val_episodes"] == 0
+    assert record["epochs"] == record["best_epoch"] == 40 and record["val_loss"] is None
+    assert np.isfinite(record["train_loss"]) and record["train_loss"] < 0.05  # it fits what it saw
+    again, _ = fit_bc(demos.take(slice(episodes)), settings)
+    for key in arrays:
+        np.testing.assert_array_equal(arrays[key], again[key])
+
+
+def test_three_episodes_hold_one_out_as_before(demos):
+    _, record = fit_bc(demos.take(slice(3)), dataclasses.replace(SETTINGS, validation_fraction=0.2))
+    assert (record["train_episodes"], record["val_episodes"]) == (2, 1) and record["val_loss"] is not None

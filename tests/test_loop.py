@@ -170,3 +170,17 @@ def test_budget_stops_the_loop_and_rejects_gaps():
             max_iterations=3,
             done=result.iterations[1:],
         )
+
+
+def test_the_loop_stops_at_epsilon_or_at_mu_e_noise_along_a_direction_where_larger():
+    from irl.config import load_config
+    from irl.pipeline.learn import stop_threshold
+    from tests.conftest import CONFIGS
+
+    config = load_config(CONFIGS / "reach_avoid.toml")  # epsilon 0.005, two components
+    at_100 = {"mu": [0.7, 0.1], "noise_floor": 0.0067}  # the style runs' noise floor with 100 episodes
+    assert stop_threshold(config, at_100) == 0.005  # the shipped runs stop as before
+    at_1 = {"mu": [0.7, 0.1], "noise_floor": 0.067}  # one episode: ten times the noise
+    assert stop_threshold(config, at_1) == pytest.approx(0.067 / 2**0.5)
+    off = load_config(CONFIGS / "reach_avoid.toml", ["irl.noise_floor_factor=0"])
+    assert stop_threshold(off, at_1) == 0.005

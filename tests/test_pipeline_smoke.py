@@ -386,30 +386,31 @@ def test_an_apprentice_outside_its_mixture_is_scored_on_its_mu_episodes_unless_a
     before = json.loads((run / "evaluation.json").read_text())["policies"]
     history_file = run / "irl/max-margin/history.json"
     history = json.loads(history_file.read_text())
-    history["mixture"]["lambda"] = [1.0, 0.0]  # apprentice 2 now plays no episode of the mixture
-    history_file.write_text(json.dumps(history))
+    closest = min(history["iterations"][1:], key=lambda it: it["distance_to_expert"])["index"]
+    other = 3 - closest  # apprentices 1 and 2
+    history["mixture"]["lambda"] = [float(i == closest) for i in history["mixture"]["indices"]]
+    history_file.write_text(json.dumps(history))  # the other apprentice plays no episode of the mixture
     assert main(["evaluate", "--run-dir", str(run)]) == 0
     policies = json.loads((run / "evaluation.json").read_text())["policies"]
-    first, second = policies["max-margin/apprentice_1"], policies["max-margin/apprentice_2"]
-    assert (
-        first["scored_on"] == "evaluation"
-        and first["success_rate"] == before["max-margin/apprentice_1"]["success_rate"]
-    )
-    assert second["scored_on"] == "mu"
-    own = load_episodes(run / "irl/max-margin/iter_002/mu_episodes.npz", "")
-    assert len(own) == 8 and second["success_rate"] == float(own.final_success.mean())
-    np.testing.assert_allclose(second["mu"], history["iterations"][2]["mu"], atol=1e-12)  # the loop's own
-    assert policies["max-margin/mixture"]["success_rate"] == first["success_rate"]  # lambda = (1, 0)
+    kept, scored = policies[f"max-margin/apprentice_{closest}"], policies[f"max-margin/apprentice_{other}"]
+    assert kept["scored_on"] == "evaluation"
+    assert kept["success_rate"] == before[f"max-margin/apprentice_{closest}"]["success_rate"]
+    assert policies["max-margin/closest"]["iteration"] == closest
+    assert policies["max-margin/closest"]["success_rate"] == kept["success_rate"]
+    assert policies["max-margin/mixture"]["success_rate"] == kept["success_rate"]  # lambda puts all on it
+    assert scored["scored_on"] == "mu"
+    own = load_episodes(run / f"irl/max-margin/iter_{other:03d}/mu_episodes.npz", "")
+    assert len(own) == 8 and scored["success_rate"] == float(own.final_success.mean())
+    np.testing.assert_allclose(scored["mu"], history["iterations"][other]["mu"], atol=1e-12)  # the loop's own
     assert main(["report", "--run-dir", str(run)]) == 0
     markdown = (run / "report/report.md").read_text()
-    assert "| max-margin/apprentice_2 \u2020 |" in markdown and "| max-margin/apprentice_1 |" in markdown
+    assert f"| max-margin/apprentice_{other} \u2020 |" in markdown
+    assert f"| max-margin/apprentice_{closest} |" in markdown
     assert "\u2020 An apprentice in no mixture is scored on the episodes" in markdown
     assert main(["evaluate", "--run-dir", str(run), "--set", "evaluate.apprentices=all"]) == 0
     policies = json.loads((run / "evaluation.json").read_text())["policies"]
     assert {entry.get("scored_on") for name, entry in policies.items() if "apprentice_" in name} == {
         "evaluation"
     }
-    assert (
-        policies["max-margin/apprentice_2"]["success_rate"]
-        == before["max-margin/apprentice_2"]["success_rate"]
-    )
+    with np.load(run / "evaluation_paths.npz") as drawn:  # 16 evaluation episodes, not its 8 mu episodes
+        assert drawn[f"max-margin/apprentice_{other}/achieved_goal"].shape[0] == 16

@@ -19,7 +19,8 @@ def run_bc(job: StageJob) -> None:
     arrays, record = fit_bc(demos, settings)
     write_npz(paths.bc_policy, arrays)
     write_json(paths.bc_metrics, {**record, "demo_episodes": len(demos), "seed": cfg.seed})
-    log(
-        f"bc: {record['epochs']} epochs (best {record['best_epoch']}), validation loss "
-        f"{record['val_loss']:.4f}, {record['wall_s']:.1f} s -> {paths.bc_policy}"
-    )
+    if record["val_loss"] is None:
+        kept = f"nothing held out of {len(demos)} episodes: the last epoch kept"
+    else:
+        kept = f"best {record['best_epoch']}, validation loss {record['val_loss']:.4f}"
+    log(f"bc: {record['epochs']} epochs ({kept}), {record['wall_s']:.1f} s -> {paths.bc_policy}")

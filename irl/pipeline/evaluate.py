@@ -22,7 +22,7 @@ from irl.pipeline.history import load_history
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import load_expert_features, load_expert_metrics
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.schemas import EvaluationRecord
+from irl.pipeline.schemas import EvaluationRecord, HistoryRecord
 from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, rollout_runner
 
 
@@ -131,15 +131,25 @@ def rolls_out_every_apprentice(config: Config) -> bool:
     return config.evaluate.apprentices == "all" or config.demo_region is not None
 
 
+def _lineage_steps(history: HistoryRecord) -> dict[int, int]:
+    """Each apprentice's env steps, a warm-started one's with those of the apprentice it started from."""
+    lineage: dict[int, int] = {}
+    for it in history.apprentices:
+        lineage[it.index] = it.metrics.get("timesteps", 0) + lineage.get(
+            it.metrics.get("warm_start_from", -1), 0
+        )
+    return lineage
+
+
 def _score_method(
     board: Scoreboard, runner: RolloutRunner, config: Config, paths: RunPaths, method: str, seeds: np.ndarray
 ) -> None:
-    """Every apprentice of ``method`` and its mixture.
+    """Every apprentice of ``method``, its mixture and its apprentice closest to mu_E.
 
-    An apprentice that plays some of the mixture's episodes plays the evaluation seeds (those episodes are
-    its own); the others, whose scores only the per-iteration figures and the table's dagger rows show, are
-    scored on the episodes their mu was estimated from (``scored_on: "mu"``), unless
-    :func:`rolls_out_every_apprentice`.
+    An apprentice that plays some of the mixture's episodes, or is the closest, plays the evaluation
+    seeds (the mixture's episodes are its own); the others, whose scores only the per-iteration figures
+    and the table's dagger rows show, are scored on the episodes their mu was estimated from
+    (``scored_on: "mu"``), unless :func:`rolls_out_every_apprentice`.
     """
     history = load_history(paths.history(method), method)
     mixture = history.mixture
@@ -148,41 +158,44 @@ def _score_method(
     lam = np.asarray(mixture.lam)
     rng = stream_rng(Stream.EVALUATION, config.run.seed, salt=1 + list(config.irl.methods).index(method))
     choice = mixture_draw(lam, len(seeds), rng)
-    playing = {mixture.indices[j] for j in np.unique(choice)}
-    played: dict[int, Episodes] = {}
-    steps: dict[int, int] = {}
-    lineage_steps: dict[int, int] = {}
+    # Abbeel & Ng's other output rule: the one apprentice whose mu (the loop's estimate) is closest to mu_E.
+    closest = min(history.apprentices, key=lambda it: it.distance_to_expert, default=None)
+    rolled_out = {mixture.indices[j] for j in np.unique(choice)} | ({closest.index} if closest else set())
+    lineage, played = _lineage_steps(history), {}
     for it in history.apprentices:
-        index = it.index
-        steps[index] = it.metrics.get("timesteps", 0)
-        # A warm-started apprentice also embodies the training of the one it started from.
-        lineage_steps[index] = steps[index] + lineage_steps.get(it.metrics.get("warm_start_from", -1), 0)
-        if index in playing or rolls_out_every_apprentice(config):
-            played[index] = board.rollouts(runner, Saved(paths.apprentice_model(method, index)), seeds)
+        if it.index in rolled_out or rolls_out_every_apprentice(config):
+            played[it.index] = board.rollouts(runner, Saved(paths.apprentice_model(method, it.index)), seeds)
             scored_on = "evaluation"
         else:
-            played[index] = load_episodes(paths.mu_episodes(method, index), "rerun `irl learn --force`")
+            played[it.index] = load_episodes(paths.mu_episodes(method, it.index), "rerun `irl learn --force`")
             scored_on = "mu"
+        name, steps = f"{method}/apprentice_{it.index}", lineage[it.index]
         board.add(
-            f"{method}/apprentice_{index}",
+            name,
             "apprentice",
-            played[index],
-            lineage_steps[index],
+            played[it.index],
+            steps,
             method=method,
-            iteration=index,
+            iteration=it.index,
             t=it.t,
             scored_on=scored_on,
         )
     episodes = mixture_of([played[i] for i in mixture.indices], choice)
+    steps = sum(it.metrics.get("timesteps", 0) for it in history.apprentices)
     board.add(
         f"{method}/mixture",
         "mixture",
         episodes,
-        sum(steps.values()),
+        steps,
         method=method,
         lam=lam.tolist(),
         indices=mixture.indices,
     )
+    if closest is not None:
+        index = closest.index
+        board.add(
+            f"{method}/closest", "closest", played[index], lineage[index], method=method, iteration=index
+        )
 
 
 def _stored_expert_episodes(paths: RunPaths, seeds: np.ndarray) -> Episodes | None:

@@ -47,9 +47,24 @@ def run_learn(job: StageJob) -> None:
     write_record(paths.history(method), record)
     caveat = f" (below the noise floor {record.noise_floor:.4f} of mu_E)"
     caveat = caveat if record.final_t_below_noise_floor else ""
+    if record.stop_threshold > record.epsilon:
+        caveat += f" (stopping at t <= {record.stop_threshold:.4f}, mu_E's noise, above epsilon)"
     outcome = f"{result.stop_reason} with t = {result.final_t:.4f}{caveat}"
     job.log(f"learn {method}: {outcome} -> {paths.history(method)}")
     write_irl_summary(config, paths)
+
+
+def stop_threshold(config: Config, expert: dict[str, Any]) -> float:
+    """The margin the loop stops at: epsilon, or the noise of mu_E along one direction where larger.
+
+    A margin t is measured along a unit w, and mu_E's Monte-Carlo error along a direction is about
+    ``noise_floor / sqrt(k)`` (the noise floor is ``||stderr(mu_E)||`` over k components), so a smaller
+    t is noise the loop would chase. It grows as 1/sqrt(N) with N demonstrations: with the shipped
+    configs it stays below epsilon at their N and takes over only for far fewer demonstrations.
+    """
+    k = len(expert["mu"])
+    along_w = config.irl.noise_floor_factor * float(expert["noise_floor"]) / np.sqrt(k)
+    return max(config.irl.epsilon, along_w)
 
 
 def _run_loop(job: StageJob, expert: dict[str, Any], max_iterations: int) -> LoopResult:
@@ -79,7 +94,7 @@ def _run_loop(job: StageJob, expert: dict[str, Any], max_iterations: int) -> Loo
             mu_expert=mu_expert,
             train_apprentice=steps.train_apprentice,
             estimate_mu=steps.estimate_mu,
-            epsilon=config.irl.epsilon,
+            epsilon=stop_threshold(config, expert),
             max_iterations=max_iterations,
             done=done,
             on_iteration=commit,
@@ -161,6 +176,7 @@ def history_record(
         gamma=config.features.gamma,
         horizon=config.run.horizon,
         epsilon=config.irl.epsilon,
+        stop_threshold=stop_threshold(config, expert),
         mu_expert=expert["mu"],
         mu_expert_stderr=expert["stderr"],
         noise_floor=noise_floor,

@@ -35,7 +35,7 @@ class MixtureRecord:
 class HistoryRecord:
     """``irl/<method>/history.json``: every iteration, the final margin, why it stopped, the mixture."""
 
-    SCHEMA = 1
+    SCHEMA = 2  # 2: stop_threshold
 
     method: str
     feature_map: str
@@ -43,6 +43,7 @@ class HistoryRecord:
     gamma: float
     horizon: int
     epsilon: float
+    stop_threshold: float  # max(epsilon, the noise of mu_E along a direction): see learn.stop_threshold
     mu_expert: list[float]
     mu_expert_stderr: list[float]
     noise_floor: float

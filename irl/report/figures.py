@@ -39,6 +39,8 @@ def plot_margins(histories: dict[str, HistoryRecord], path: Path) -> None:
     any_h = next(iter(histories.values()))
     ax.axhline(any_h.noise_floor, color="grey", ls="--", label="noise floor of mu_E (||stderr||)")
     ax.axhline(any_h.epsilon, color="black", ls=":", label="epsilon")
+    if any_h.stop_threshold > any_h.epsilon:
+        ax.axhline(any_h.stop_threshold, color="black", ls="-.", label="stop: mu_E's noise along w")
     ax.set(xlabel="iteration i", ylabel="margin t^(i)", title="Margin t per iteration", yscale="log")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend()

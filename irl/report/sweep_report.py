@@ -52,9 +52,8 @@ def plot_seeds(summary: dict[str, Any], path: Path) -> None:
     save_figure(fig, path)
 
 
-def write_sweep_report(summary: dict[str, Any], out: Path) -> None:
-    """``index.html`` (self-contained) with the statistics table, convergence per method and the figure."""
-    plot_seeds(summary, out / "seeds.png")
+def _stats_table(summary: dict[str, Any]) -> str:
+    """Per policy, mean and IQM of each metric with their intervals, as an HTML table."""
     esc = html.escape
     metrics = _metrics(summary)
     rows = "".join(
@@ -66,6 +65,16 @@ def write_sweep_report(summary: dict[str, Any], out: Path) -> None:
     head = "".join(
         f"<th>{esc(label)} {k} (95% CI)</th>" for label in metrics.values() for k in ("mean", "IQM")
     )
+    return f"<table><tr><th>policy</th>{head}</tr>{rows}</table>"
+
+
+def write_sweep_report(summary: dict[str, Any], out: Path) -> None:
+    """``index.html`` (self-contained): a sweep over seeds, or over the cells of a grid."""
+    if "grid" in summary:
+        write_grid_report(summary, out)
+        return
+    plot_seeds(summary, out / "seeds.png")
+    esc = html.escape
     methods = "".join(
         f"<li>{esc(m)}: converged in {s['converged_seeds']} of {summary['finished']} seeds; apprentices "
         f"{_cell(s['apprentices'], 'mean', 2)} (mean), apprentice env steps "
@@ -83,12 +92,165 @@ def write_sweep_report(summary: dict[str, Any], out: Path) -> None:
 <p>{summary["finished"]} of {len(summary["seeds"])} seeds finished. Per policy, across finished seeds: the
 mean and the interquartile mean (IQM, <code>trim_mean(x, 0.25)</code>), each with a 95% percentile-bootstrap
 interval over seeds. Success is each seed's true-task success rate on its evaluation episodes.</p>
-<table><tr><th>policy</th>{head}</tr>{rows}</table>
+{_stats_table(summary)}
 <h2>Methods</h2><ul>{methods}</ul>
 <p>Env steps per seed (expert and apprentices): {_cell(summary["env_steps"], "mean", 0)}; wall seconds per
 seed: {_cell(summary["wall_s"], "mean", 1)} (means with 95% CI).</p>
-<h2>Failed seeds</h2><ul>{failed or "<li>none</li>"}</ul>
+<h2>Failed seeds</h2><ul>{failed}</ul>
 <h2>Every seed</h2><img alt="scores per seed" src="data:image/png;base64,{image}">
+</body></html>
+""",
+    )
+
+
+#: The policies a curve draws, by name or by the ending of a method's policy (its mixture, its apprentice
+#: closest to mu_E); task-only as a dashed line.
+CURVE_POLICIES = ("expert", "bc", "/mixture", "/closest")
+
+
+def _curve_axis(summary: dict[str, Any]) -> tuple[str, list[str], list[float]] | None:
+    """The grid's one numeric key, its cells in order of value and the values; None for another grid."""
+    if len(summary["grid"]) != 1:
+        return None
+    [key] = summary["grid"]
+    cells = summary["cells"]
+    values = {name: cell["values"][key] for name, cell in cells.items()}
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in values.values()):
+        return None
+    order = sorted(cells, key=lambda name: values[name])
+    return key, order, [float(values[name]) for name in order]
+
+
+def _curve_names(summary: dict[str, Any]) -> list[str]:
+    names = {n for cell in summary["cells"].values() for n in cell["policies"]}
+    return [n for n in sorted(names) if n in CURVE_POLICIES or n.endswith(CURVE_POLICIES[2:])]
+
+
+def _iqm_band(stats: dict[str, Any] | None) -> tuple[float, float, float]:
+    if stats is None:
+        return (np.nan, np.nan, np.nan)
+    low, high = stats["iqm_ci95"] or (stats["iqm"], stats["iqm"])
+    return stats["iqm"], low, high
+
+
+def plot_curve(summary: dict[str, Any], path: Path) -> None:
+    """Per metric against the grid's key: each policy's IQM over seeds with its 95% interval (task-only
+    dashed), and mu_E's noise floor."""
+    axis = _curve_axis(summary)
+    assert axis is not None
+    key, order, xs = axis
+    cells = summary["cells"]
+    metrics = {m: label for m, label in METRICS.items() if m != "normalised_mean_return"}
+    metrics = {m: label for m, label in metrics.items() if any(_metrics(cells[c]).get(m) for c in order)}
+    fig, axes = new_figure(1, len(metrics) + 1, figsize=(5 * (len(metrics) + 1), 4), squeeze=False)
+    for ax, (metric, label) in zip(axes[0], metrics.items(), strict=False):
+        for name in [*_curve_names(summary), "task-only"]:
+            bands = np.array([_iqm_band(cells[c]["policies"].get(name, {}).get(metric)) for c in order])
+            if np.isnan(bands[:, 0]).all():
+                continue
+            style = {"ls": "--", "color": "red"} if name == "task-only" else {"marker": "o"}
+            ax.plot(xs, bands[:, 0], label=name, **style)
+            ax.fill_between(xs, bands[:, 1], bands[:, 2], alpha=0.15, color=style.get("color"))
+        ax.set(xlabel=key, ylabel=label, ylim=(-0.05, 1.05), title=f"{label}: IQM over seeds, 95% CI")
+        ax.legend(fontsize="small")
+    floor = np.array([_iqm_band(cells[c]["noise_floor"]) for c in order])
+    noise = axes[0][-1]
+    noise.plot(xs, floor[:, 0], marker="o", color="grey")
+    noise.fill_between(xs, floor[:, 1], floor[:, 2], alpha=0.15, color="grey")
+    noise.set(xlabel=key, ylabel="||stderr(mu_E)||", title="Noise floor of mu_E")
+    for ax in axes[0]:
+        if min(xs) > 0 and max(xs) / min(xs) >= 10:
+            ax.set_xscale("log")
+    save_figure(fig, path)
+
+
+def _apart(a: dict[str, Any] | None, b: dict[str, Any] | None) -> int:
+    """+1 when a's IQM interval lies wholly above b's, -1 below, 0 when they overlap or one is missing."""
+    if a is None or b is None or a["iqm_ci95"] is None or b["iqm_ci95"] is None:
+        return 0
+    if a["iqm_ci95"][0] > b["iqm_ci95"][1]:
+        return 1
+    return -1 if a["iqm_ci95"][1] < b["iqm_ci95"][0] else 0
+
+
+def curve_finding(summary: dict[str, Any], metric: str = "success_rate") -> str:
+    """Where BC and each method's mixture differ (IQM intervals apart) along the grid, and where not."""
+    axis = _curve_axis(summary)
+    if axis is None:
+        return ""
+    key, order, _ = axis
+    cells = summary["cells"]
+    label = METRICS[metric]
+    parts = []
+    for name in [n for n in _curve_names(summary) if n.endswith(CURVE_POLICIES[2:])]:
+        verdicts: dict[str, list[str]] = {"above BC": [], "below BC": [], "not apart from BC": []}
+        for cell in order:
+            policies = cells[cell]["policies"]
+            sign = _apart(policies.get(name, {}).get(metric), policies.get("bc", {}).get(metric))
+            verdict = {1: "above BC", -1: "below BC", 0: "not apart from BC"}[sign]
+            verdicts[verdict].append(str(cells[cell]["values"][key]))
+        said = "; ".join(f"{v} at {key} = {', '.join(at)}" for v, at in verdicts.items() if at)
+        parts.append(f"{name} is {said}")
+    if not parts:
+        return ""
+    return f"In {label} (IQM over seeds, 95% bootstrap intervals): " + "; ".join(parts) + "."
+
+
+def _curve_table(summary: dict[str, Any], metric: str) -> str:
+    """Policies by cell: the IQM of ``metric`` over seeds with its interval."""
+    esc = html.escape
+    axis = _curve_axis(summary)
+    order = axis[1] if axis else list(summary["cells"])
+    cells = summary["cells"]
+    head = "".join(f"<th>{esc(c)}</th>" for c in order)
+    rows = "".join(
+        f"<tr><td>{esc(name)}</td>"
+        + "".join(f"<td>{_cell(cells[c]['policies'].get(name, {}).get(metric), 'iqm')}</td>" for c in order)
+        + "</tr>"
+        for name in [*_curve_names(summary), "task-only"]
+        if any(cells[c]["policies"].get(name, {}).get(metric) for c in order)
+    )
+    floor = "".join(f"<td>{_cell(cells[c]['noise_floor'], 'iqm', 4)}</td>" for c in order)
+    return f"<table><tr><th>policy</th>{head}</tr>{rows}<tr><td>noise floor of mu_E</td>{floor}</tr></table>"
+
+
+def write_grid_report(summary: dict[str, Any], out: Path) -> None:
+    """``index.html`` of a grid: the curve (one numeric key), the IQM tables and every cell's statistics."""
+    esc = html.escape
+    cells = summary["cells"]
+    curve = ""
+    if _curve_axis(summary) is not None:
+        plot_curve(summary, out / "curve.png")
+        image = base64.b64encode((out / "curve.png").read_bytes()).decode()
+        finding = " ".join(
+            curve_finding(summary, m) for m in ("success_rate", "violation_rate") if curve_finding(summary, m)
+        )
+        curve = f"<p><b>{esc(finding)}</b></p><img alt='curve' src='data:image/png;base64,{image}'>"
+    tables = "".join(
+        f"<h3>{esc(METRICS[m])}, IQM over seeds (95% CI)</h3>{_curve_table(summary, m)}"
+        for m in ("success_rate", "violation_rate")
+        if any(_metrics(c).get(m) for c in cells.values())
+    )
+    failed = "".join(
+        f"<li>{esc(name)}, seed {esc(s)}: {esc(e)}</li>"
+        for name, cell in cells.items()
+        for s, e in cell["failed"].items()
+    )
+    each = "".join(
+        f"<h3>{esc(name)}: {cell['finished']} of {len(cell['seeds'])} seeds</h3>{_stats_table(cell)}"
+        for name, cell in cells.items()
+    )
+    axes = ", ".join(f"{key} in {{{', '.join(values)}}}" for key, values in summary["grid"].items())
+    write_text(
+        out / "index.html",
+        f"""{html_head("Grid sweep report")}
+<h1>Grid over {esc(axes)}, seeds {esc(", ".join(map(str, summary["seeds"])))}</h1>
+<p>Each cell is the experiment with its grid values set, run for every seed; within a seed the cells share
+one expert and one task-only agent. Per policy and cell, across finished seeds: the interquartile mean (IQM,
+<code>trim_mean(x, 0.25)</code>) with a 95% percentile-bootstrap interval over seeds.</p>
+{curve}{tables}
+<h2>Failed seeds</h2><ul>{failed or "<li>none</li>"}</ul>
+<h2>Every cell</h2>{each}
 </body></html>
 """,
     )
