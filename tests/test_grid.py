@@ -78,7 +78,9 @@ def test_the_demonstrations_of_a_smaller_n_are_the_first_of_a_larger_one(tmp_pat
         run = tmp_path / str(n)
         assert main(["expert", "--config", SMOKE, "--run-dir", str(run)]) == 0
         assert main(["demos", "--run-dir", str(run), "--episodes", str(n)]) == 0
-    small, large = (load_demos(tmp_path / f"{n}/demos.npz", "PandaReach-v3", 50) for n in (3, 8))
+    small, large = (
+        load_demos(tmp_path / f"{n}/demos.npz", env_id="PandaReach-v3", horizon=50) for n in (3, 8)
+    )
     for name, array in small.arrays().items():
         np.testing.assert_array_equal(array, getattr(large, name)[:3], err_msg=name)
 
