@@ -70,13 +70,15 @@ def run_seed_part(
     stages: list[str],
     share_from: str | None,
     *before: dict[str, Any],
+    source_prepared: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Some stages of one seed's pipeline (a Ray task), once the parts it depends on (``before``) are done.
 
     ``stages`` are names of :data:`irl.stages.STAGES`, or ``learn:<method>`` for one method's loop. The
     task holds the seed folder's lock while it works: exclusively, or shared for a per-method part, so
     the methods of one seed run side by side and nothing else writes there meanwhile. With
-    ``share_from`` (the same seed's folder in the grid's first cell) the stages of
+    ``share_from`` (the same seed's folder in the grid's first cell, whose first part's result is
+    ``source_prepared`` when this sweep runs it: waited for, not inherited) the stages of
     :data:`CELL_SHARED_STAGES` are taken from there where their inputs are the same. A failed part
     passes its error on, so the seed reports the first problem it met, on one line. Progress goes to
     ``pipeline.log`` in the seed's folder, not to the sweep's terminal.
@@ -203,9 +205,9 @@ def run_sweep(
             for cell, s in pending:  # the grid's first cell first: the others take its expert
                 source = (cells[0], s)
                 share = None if cell == cells[0] else str(folder[source].resolve())
-                after = [prepared[source]] if share and source in prepared else []
                 args = (config_file, str(folder[cell, s].resolve()), jobs[cell, s])
-                prepared[cell, s] = prep = part.remote(*args, first, share, *after)
+                waited = {"source_prepared": prepared[source]} if share and source in prepared else {}
+                prepared[cell, s] = prep = part.remote(*args, first, share, **waited)
                 learned = [part.remote(*args, [stage], None, prep) for stage in learns]
                 waiting[part.remote(*args, last, None, prep, *learned)] = ((cell, s), [prep, *learned])
             cpus = ray.cluster_resources().get("CPU")

@@ -110,8 +110,10 @@ def test_a_cell_takes_the_expert_of_the_seeds_first_cell_only_where_its_inputs_a
 
 @pytest.fixture(scope="module")
 def gridded(tmp_path_factory):
-    """Two cells (8 and 16 demonstrations) x seeds 0-1 of the smoke config."""
+    """Two cells (8 and 16 demonstrations) x seeds 0-1 of the smoke config; seed 1 of the first cell is
+    sabotaged after its expert (its demos cannot be written), and the second cell still takes that expert."""
     run = tmp_path_factory.mktemp("grid") / "smoke"
+    (run / "grid/demos.episodes=8/seeds/1/demos.npz").mkdir(parents=True)  # a folder where the file must go
     args = ["sweep", "--config", SMOKE, "--run-dir", str(run), "--seeds", "0-1"]
     assert main([*args, "--grid", "demos.episodes=8,16"]) == 0
     return run
@@ -122,15 +124,17 @@ def test_a_grid_runs_every_cell_and_seed_into_one_summary_and_a_curve(gridded):
     summary = json.loads((gridded / "sweep/summary.json").read_text())
     assert summary["grid"] == {"demos.episodes": ["8", "16"]} and summary["seeds"] == [0, 1]
     assert list(summary["cells"]) == ["demos.episodes=8", "demos.episodes=16"]
-    for name, n in (("demos.episodes=8", 8), ("demos.episodes=16", 16)):
+    assert list(summary["cells"]["demos.episodes=8"]["failed"]) == ["1"]  # the sabotaged one, alone
+    assert "cannot write" in summary["cells"]["demos.episodes=8"]["failed"]["1"]
+    for name, n, seeds in (("demos.episodes=8", 8, [0]), ("demos.episodes=16", 16, [0, 1])):
         cell = summary["cells"][name]
-        assert cell["values"] == {"demos.episodes": n} and cell["finished"] == 2
-        assert {"expert", "bc", "max-margin/mixture"} <= set(cell["policies"])
-        assert cell["noise_floor"]["n"] == 2
-        for seed in (0, 1):
+        assert cell["values"] == {"demos.episodes": n} and cell["finished"] == len(seeds)
+        assert {"expert", "bc", "max-margin/mixture", "max-margin/closest"} <= set(cell["policies"])
+        assert cell["noise_floor"]["n"] == len(seeds)
+        for seed in seeds:
             bc = json.loads((gridded / f"grid/{name}/seeds/{seed}/bc/metrics.json").read_text())
             assert bc["demo_episodes"] == n
-    # One expert per seed: the second cell took the first cell's.
+    # One expert per seed: the second cell took the first cell's, even where that cell failed later on.
     for seed in (0, 1):
         log = (gridded / f"grid/demos.episodes=16/seeds/{seed}/pipeline.log").read_text()
         assert "expert: taken from" in log
@@ -143,14 +147,19 @@ def test_a_grid_runs_every_cell_and_seed_into_one_summary_and_a_curve(gridded):
 def test_a_grid_cell_whose_seed_lost_its_results_reruns_alone(gridded, tmp_path, capsys):
     run = tmp_path / "smoke"
     shutil.copytree(gridded, run)
+    (run / "grid/demos.episodes=8/seeds/1/demos.npz").rmdir()  # the sabotage undone: that seed can finish
     lost = run / "grid/demos.episodes=16/seeds/1"
     (lost / "evaluation.json").unlink()
-    kept = {p: p.stat().st_mtime_ns for p in (run / "grid/demos.episodes=8").rglob("*") if p.is_file()}
+    kept = {
+        p: p.stat().st_mtime_ns for p in (run / "grid/demos.episodes=8/seeds/0").rglob("*") if p.is_file()
+    }
     capsys.readouterr()
     args = ["sweep", "--config", SMOKE, "--run-dir", str(run), "--seeds", "0-1"]
     assert main([*args, "--grid", "demos.episodes=8,16"]) == 0
     err = capsys.readouterr().err
-    assert "1 seed(s) submitted" in err and "seed 1 of demos.episodes=16 done" in err
-    assert "seed 0 of demos.episodes=16 is up to date" in err
+    assert "2 seed(s) submitted" in err and "seed 1 of demos.episodes=16 done" in err
+    assert "seed 1 of demos.episodes=8 done" in err and "seed 0 of demos.episodes=16 is up to date" in err
+    summary = json.loads((run / "sweep/summary.json").read_text())
+    assert [cell["finished"] for cell in summary["cells"].values()] == [2, 2]
     assert {p: p.stat().st_mtime_ns for p in kept} == kept
     assert (lost / "evaluation.json").is_file()

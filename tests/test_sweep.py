@@ -113,12 +113,12 @@ from irl.sweep import run_seed_part, run_sweep
 marker = sys.argv[2]
 
 
-def seed_1_waits(config_path, run_dir, overrides, stages, share_from, *before):
+def seed_1_waits(config_path, run_dir, overrides, stages, share_from, *before, **waited):
     if run_dir.endswith("/1"):
         Path(marker).write_text("seed 1 started")
         while True:
             time.sleep(0.1)
-    return run_seed_part(config_path, run_dir, overrides, stages, share_from, *before)
+    return run_seed_part(config_path, run_dir, overrides, stages, share_from, *before, **waited)
 
 
 run_sweep(Path(sys.argv[3]), Path(sys.argv[1]), [0, 1], address=None, overrides=[], log=print,
