@@ -11,7 +11,7 @@ from pathlib import Path
 from common.files import make_staging_dir, remove_leftovers, write_json, write_npz
 from experts.episodes import Episodes
 from irl.maths.iteration import Iteration
-from irl.pipeline.freshness import Digests, read_record
+from irl.pipeline.freshness import ARTIFACT_LAYOUT, Digests, read_record
 from irl.pipeline.history import commit_iteration, load_iterations
 from irl.pipeline.rundir import APPRENTICE_MODEL, MU_EPISODES, RunPaths
 
@@ -40,6 +40,7 @@ class IterationStore:
         ``expert_features.json``); any difference (or ``--force``) starts the method afresh.
         """
         method_dir, record = self.paths.method_dir(self.method), self.paths.method_inputs(self.method)
+        inputs = {**inputs, "layout": str(ARTIFACT_LAYOUT)}  # an older layout's iterations lack files
         if method_dir.exists() and (force or read_record(record) != inputs):
             shutil.rmtree(method_dir)
         method_dir.mkdir(parents=True, exist_ok=True)

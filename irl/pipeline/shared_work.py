@@ -13,14 +13,14 @@ from typing import Any
 import numpy as np
 
 from common.files import content_key, staged_folder, write_npz
-from irl.pipeline.freshness import Digests
+from irl.pipeline.freshness import ARTIFACT_LAYOUT, Digests
 
 
 class SharedWork:
     """The shared folder of one set of learn inputs; folders of other inputs are stale and removed."""
 
     def __init__(self, irl_dir: Path, inputs: Digests, force: bool) -> None:
-        name = content_key(inputs)[:16]
+        name = content_key({**inputs, "layout": str(ARTIFACT_LAYOUT)})[:16]  # another layout's work is stale
         base = irl_dir / "shared"
         for stale in base.glob("*"):
             if stale.is_dir() and (force or stale.name != name) and not stale.name.startswith("."):

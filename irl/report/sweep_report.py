@@ -149,8 +149,8 @@ def plot_curve(summary: dict[str, Any], path: Path) -> None:
             if np.isnan(bands[:, 0]).all():
                 continue
             style = {"ls": "--", "color": "red"} if name == "task-only" else {"marker": "o"}
-            ax.plot(xs, bands[:, 0], label=name, **style)
-            ax.fill_between(xs, bands[:, 1], bands[:, 2], alpha=0.15, color=style.get("color"))
+            (line,) = ax.plot(xs, bands[:, 0], label=name, **style)
+            ax.fill_between(xs, bands[:, 1], bands[:, 2], alpha=0.15, color=line.get_color())
         ax.set(xlabel=key, ylabel=label, ylim=(-0.05, 1.05), title=f"{label}: IQM over seeds, 95% CI")
         ax.legend(fontsize="small")
     floor = np.array([_iqm_band(cells[c]["noise_floor"]) for c in order])
