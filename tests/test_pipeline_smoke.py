@@ -288,7 +288,7 @@ def _history(ws, lam):
     }
     filler = dict.fromkeys(("method", "feature_map", "final_t_over", "stop_reason"), "")
     filler |= dict.fromkeys(
-        ("gamma", "horizon", "epsilon", "noise_floor", "final_t", "apprentice_env_steps", "wall_s"), 0
+        ("gamma", "horizon", "epsilon", "stop_threshold", "noise_floor", "final_t", "apprentice_env_steps"), 0
     )
     filler |= {
         "components": [],
@@ -296,9 +296,10 @@ def _history(ws, lam):
         "mu_expert_stderr": [],
         "final_w": [],
         "final_t_below_noise_floor": False,
+        "wall_s": 0,
     }
     data = {
-        "schema_version": 1,
+        "schema_version": 2,
         **filler,
         "iterations": iterations,
         "mixture": {**mixture, "relative_distance": 0.0},

@@ -54,6 +54,6 @@ def test_a_missing_field_or_another_schema_names_the_stage(tmp_path, change, mes
 
 def test_nested_records_are_typed(tmp_path):
     path = tmp_path / "h.json"
-    path.write_text(json.dumps({"schema_version": 1, "method": "x"}))
+    path.write_text(json.dumps({"schema_version": HistoryRecord.SCHEMA, "method": "x"}))
     with pytest.raises(UserError, match="lacks"):
         read_record_file(HistoryRecord, path, "IRL history", "learn")
