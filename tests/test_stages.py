@@ -18,6 +18,7 @@ MAKE_COMMANDS = {
     "run",
     "status",
     "sweep",
+    "curve",
     "test",
     "test-all",
     "bench",
