@@ -73,6 +73,7 @@ def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray]
     rng = np.random.default_rng(settings.seed)
     torch.manual_seed(settings.seed)
     train_eps, val_eps = _split(len(demos), settings.validation_fraction, rng)
+    validate = len(val_eps) > 0  # else the epoch budget is the rule and the last weights are kept
     observations = {key: getattr(demos, key)[:, :-1] for key in INPUT_KEYS}  # s_0 .. s_{T-1}
     inputs, actions = policy_inputs(observations), demos.action.astype(np.float32)
     x_train, y_train = inputs[train_eps].reshape(-1, inputs.shape[-1]), actions[train_eps].reshape(-1, 3)
@@ -93,7 +94,7 @@ def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray]
             loss.backward()
             optimiser.step()
         net.eval()
-        if not len(xv):  # nothing held out: the budget is the rule
+        if not validate:
             best_loss, best_epoch = float("nan"), epoch
             continue
         with torch.no_grad():
@@ -102,11 +103,11 @@ def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray]
             best_loss, best_epoch, best_state = val_loss, epoch, copy.deepcopy(net.state_dict())
         elif epoch - best_epoch >= settings.patience:
             break
-    if len(xv):
+    if validate:
         net.load_state_dict(best_state)
     with torch.no_grad():
         train_loss = float(torch.nn.functional.mse_loss(net(xt), yt))
-    if not np.isfinite(best_loss if len(xv) else train_loss):
+    if not np.isfinite(best_loss if validate else train_loss):
         raise UserError("behaviour cloning diverged (non-finite loss); lower [bc] learning_rate")
     arrays = {"input_mean": mean, "input_scale": scale}
     linears = [m for m in net if isinstance(m, torch.nn.Linear)]
@@ -117,7 +118,7 @@ def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray]
         "epochs": epoch,
         "best_epoch": best_epoch,
         "train_loss": train_loss,
-        "val_loss": best_loss if len(xv) else None,  # None: nothing held out, fixed epochs
+        "val_loss": best_loss if validate else None,  # None: nothing held out, fixed epochs
         "train_transitions": len(xt),
         "val_transitions": len(xv),
         "train_episodes": len(train_eps),

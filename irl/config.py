@@ -443,11 +443,15 @@ def apply_override(raw: dict[str, Any], override: str) -> None:
     section, dot, key = target.strip().partition(".")
     if not sep or not dot or not section or not key:
         raise UserError(f"override {override!r} must look like section.key=value, e.g. expert.algo=ddpg")
+    raw.setdefault(section, {})[key.strip()] = parse_value(text)
+
+
+def parse_value(text: str) -> Any:
+    """An override's value as TOML reads it (a number stays a number), or the bare string."""
     try:
-        value = tomllib.loads(f"v = {text}")["v"]
+        return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
-        value = text.strip()
-    raw.setdefault(section, {})[key.strip()] = value
+        return text.strip()
 
 
 def section_toml(config: Config, *names: str) -> str:

@@ -7,14 +7,13 @@ is an ordinary experiment: its config is the sweep's with the cell's keys set.
 
 import itertools
 import re
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from common.errors import UserError
-from irl.config import load_config
+from irl.config import load_config, parse_value
 
 #: What a grid value may contain: it names a folder.
 _VALUE = re.compile(r"[A-Za-z0-9._+-]+")
@@ -38,11 +37,7 @@ class Cell:
 
     def value(self, key: str) -> Any:
         """The cell's value of ``key`` as TOML reads it (a number stays a number)."""
-        text = dict(self.values)[key]
-        try:
-            return tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            return text
+        return parse_value(dict(self.values)[key])
 
 
 def parse_grid(flags: Sequence[str]) -> dict[str, list[str]]:

@@ -36,6 +36,8 @@ SEED_RESULT = "sweep_seed.json"
 #: one task-only agent per seed, so a curve over cells compares the same expert's demonstrations.
 CELL_SHARED_STAGES = ("expert", "task-only")
 CONNECT_TIMEOUT_S = 5.0
+#: One seed of one cell (the cell without a name when there is no grid).
+Job = tuple[Cell, int]
 #: The policies compared over seeds (an apprentice only as its method's closest or in its mixture).
 SWEPT_KINDS = ("expert", "random", "task-only", "bc", "mixture", "closest")
 
@@ -192,39 +194,14 @@ def run_sweep(
     pending = [job for job, extra in jobs.items() if not _is_finished(config_path, folder[job], extra)]
     for cell, seed in [job for job in jobs if job not in pending]:
         log(f"sweep: {_label(cell, seed)} is up to date")
-    results: dict[tuple[Cell, int], dict[str, Any]] = {}
+    results: dict[Job, dict[str, Any]] = {}
     if pending:
         start = time.perf_counter()
         with ray_cluster(address, num_cpus) as ray:
             part = ray.remote(num_cpus=1, max_retries=0)(task)
-            # Absolute paths: a worker's working directory need not be the driver's.
-            config_file = str(config_path.resolve())
-            first, learns, last = sweep_parts(list(methods))
-            waiting: dict[Any, tuple[tuple[Cell, int], list[Any]]] = {}
-            prepared: dict[tuple[Cell, int], Any] = {}
-            for cell, s in pending:  # the grid's first cell first: the others take its expert
-                source = (cells[0], s)
-                share = None if cell == cells[0] else str(folder[source].resolve())
-                args = (config_file, str(folder[cell, s].resolve()), jobs[cell, s])
-                waited = {"source_prepared": prepared[source]} if share and source in prepared else {}
-                prepared[cell, s] = prep = part.remote(*args, first, share, **waited)
-                learned = [part.remote(*args, [stage], None, prep) for stage in learns]
-                waiting[part.remote(*args, last, None, prep, *learned)] = ((cell, s), [prep, *learned])
-            cpus = ray.cluster_resources().get("CPU")
-            log(f"sweep: {len(pending)} seed(s) submitted to Ray ({cpus} CPUs)")
-            while waiting:
-                [ready], _ = ray.wait(list(waiting), num_returns=1)
-                job, earlier = waiting.pop(ready)
-                try:
-                    result = ray.get(ready)
-                    result["wall_s"] = round(sum(r["wall_s"] for r in ray.get(earlier)) + result["wall_s"], 3)
-                except ray.exceptions.RayError as exc:  # a worker died: this seed fails, the rest go on
-                    result = {"status": "failed", "error": str(exc).splitlines()[0], "wall_s": 0.0}
-                results[job] = result
-                if folder[job].is_dir():
-                    write_json(folder[job] / SEED_RESULT, result)
-                outcome = "done" if result["status"] == "done" else f"failed: {result['error']}"
-                log(f"sweep: {_label(*job)} {outcome} ({result['wall_s']:.0f} s of work)")
+            waiting = _submit(part, str(config_path.resolve()), list(methods), cells, jobs, folder, pending)
+            log(f"sweep: {len(pending)} seed(s) submitted to Ray ({ray.cluster_resources().get('CPU')} CPUs)")
+            results = _collect(ray, waiting, folder, log)
         log(f"sweep: {len(pending)} seed(s) ran in {time.perf_counter() - start:.0f} s")
     summaries = {
         cell.name: summarise_seeds(
@@ -240,6 +217,53 @@ def run_sweep(
     finished = sum(cell_summary["finished"] for cell_summary in summaries.values())
     log(f"sweep: {finished} of {len(jobs)} seed(s) finished -> {run_dir / 'sweep'}")
     return summary
+
+
+def _submit(
+    part: Any,
+    config_file: str,
+    methods: list[str],
+    cells: list[Cell],
+    jobs: dict[Job, list[str]],
+    folder: dict[Job, Path],
+    pending: list[Job],
+) -> dict[Any, tuple[Job, list[Any]]]:
+    """Each pending seed's Ray tasks (:func:`irl.stages.sweep_parts`): its last task's ref, with the job and
+    the refs of its earlier tasks. A cell other than the first takes that cell's expert, once it is made.
+    Paths are absolute: a worker's working directory need not be the driver's."""
+    first, learns, last = sweep_parts(methods)
+    waiting: dict[Any, tuple[Job, list[Any]]] = {}
+    prepared: dict[Job, Any] = {}
+    for cell, s in pending:  # the grid's first cell first
+        source = (cells[0], s)
+        share = None if cell == cells[0] else str(folder[source].resolve())
+        args = (config_file, str(folder[cell, s].resolve()), jobs[cell, s])
+        waited = {"source_prepared": prepared[source]} if share and source in prepared else {}
+        prepared[cell, s] = prep = part.remote(*args, first, share, **waited)
+        learned = [part.remote(*args, [stage], None, prep) for stage in learns]
+        waiting[part.remote(*args, last, None, prep, *learned)] = ((cell, s), [prep, *learned])
+    return waiting
+
+
+def _collect(
+    ray: Any, waiting: dict[Any, tuple[Job, list[Any]]], folder: dict[Job, Path], log: Log
+) -> dict[Job, dict[str, Any]]:
+    """Each seed's result as its last task ends, recorded in its folder; a dead worker fails its seed only."""
+    results: dict[Job, dict[str, Any]] = {}
+    while waiting:
+        [ready], _ = ray.wait(list(waiting), num_returns=1)
+        job, earlier = waiting.pop(ready)
+        try:
+            result = ray.get(ready)
+            result["wall_s"] = round(sum(r["wall_s"] for r in ray.get(earlier)) + result["wall_s"], 3)
+        except ray.exceptions.RayError as exc:
+            result = {"status": "failed", "error": str(exc).splitlines()[0], "wall_s": 0.0}
+        results[job] = result
+        if folder[job].is_dir():
+            write_json(folder[job] / SEED_RESULT, result)
+        outcome = "done" if result["status"] == "done" else f"failed: {result['error']}"
+        log(f"sweep: {_label(*job)} {outcome} ({result['wall_s']:.0f} s of work)")
+    return results
 
 
 def _label(cell: Cell, seed: int) -> str:

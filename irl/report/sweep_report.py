@@ -223,7 +223,7 @@ def write_grid_report(summary: dict[str, Any], out: Path) -> None:
         plot_curve(summary, out / "curve.png")
         image = base64.b64encode((out / "curve.png").read_bytes()).decode()
         finding = " ".join(
-            curve_finding(summary, m) for m in ("success_rate", "violation_rate") if curve_finding(summary, m)
+            filter(None, (curve_finding(summary, m) for m in ("success_rate", "violation_rate")))
         )
         curve = f"<p><b>{esc(finding)}</b></p><img alt='curve' src='data:image/png;base64,{image}'>"
     tables = "".join(
