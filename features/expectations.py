@@ -4,6 +4,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: The standard error taken for a single episode: 0.5, the largest standard deviation of a quantity in
+#: [0, 1] (Popoviciu's inequality), which every component of mu is. A sample of one has no spread to
+#: measure; calling it 0 would let a loop read one demonstration as exact (and chase its noise).
+SINGLE_EPISODE_STDERR = 0.5
+
 
 @dataclass(frozen=True)
 class FeatureExpectations:
@@ -11,7 +16,8 @@ class FeatureExpectations:
 
     Attributes:
         mu: shape (k,); each component lies in [0, 1] when phi does.
-        stderr: shape (k,); standard error of the mean over episodes (0 for a single episode).
+        stderr: shape (k,); standard error of the mean over episodes. One episode says nothing of the
+            spread: its stderr is ``SINGLE_EPISODE_STDERR``, the most a quantity in [0, 1] can have.
         episodes: number of episodes averaged.
     """
 
@@ -45,5 +51,8 @@ def estimate_feature_expectations(phi: np.ndarray, gamma: float) -> FeatureExpec
     discounts = (1.0 - gamma) * gamma ** np.arange(phi.shape[1])
     per_episode = np.einsum("t,etk->ek", discounts, phi)
     episodes = per_episode.shape[0]
-    stderr = per_episode.std(axis=0, ddof=1) / np.sqrt(episodes) if episodes > 1 else np.zeros(phi.shape[2])
+    if episodes > 1:
+        stderr = per_episode.std(axis=0, ddof=1) / np.sqrt(episodes)
+    else:
+        stderr = np.full(phi.shape[2], SINGLE_EPISODE_STDERR)
     return FeatureExpectations(mu=per_episode.mean(axis=0), stderr=stderr, episodes=episodes)

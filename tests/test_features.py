@@ -63,6 +63,15 @@ def test_feature_expectations_of_constant_features():
     np.testing.assert_allclose(est.stderr, 0.0)
 
 
+def test_one_episode_has_the_largest_stderr_a_feature_in_0_1_can_have():
+    """Its spread is unknown, not zero: the loop's noise floor must not vanish at N = 1."""
+    from features.expectations import SINGLE_EPISODE_STDERR
+
+    est = estimate_feature_expectations(np.full((1, 50, 3), 0.2), 0.95)
+    np.testing.assert_allclose(est.stderr, [SINGLE_EPISODE_STDERR] * 3)
+    assert est.noise_floor == pytest.approx(0.5 * np.sqrt(3)) and SINGLE_EPISODE_STDERR == 0.5
+
+
 def test_feature_expectations_discount_order_and_stderr():
     gamma = 0.5
     phi = np.zeros((2, 3, 1))
