@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 from experts.envs import TRUE_REWARD, TRUE_SUCCESS, GoalFilter, count_env_steps, make_env
 from experts.episodes import Episodes
+from experts.filming import Camera, film_episode
 from experts.policies import PolicySpec
 from experts.seeding import Stream
 
@@ -56,6 +57,10 @@ class _LockstepEnvs:
             seeds=np.asarray(seeds, dtype=np.int64),
         )
 
+    def film(self, spec: PolicySpec, seed: int, camera: Camera) -> np.ndarray:
+        policy = spec.build(0, like=self.envs[0])
+        return film_episode(self.envs[0], policy, seed, self.horizon, camera)
+
 
 _WORKER: _LockstepEnvs | None = None
 
@@ -76,6 +81,11 @@ def _worker_ready() -> None:
 def _worker_chunk(spec: PolicySpec, seeds: np.ndarray, chunk: int) -> Episodes:
     assert _WORKER is not None, "worker process was not initialised"
     return _WORKER.run_chunk(spec, seeds, chunk)
+
+
+def _worker_film(spec: PolicySpec, seed: int, camera: Camera) -> np.ndarray:
+    assert _WORKER is not None, "worker process was not initialised"
+    return _WORKER.film(spec, seed, camera)
 
 
 class RolloutRunner:
@@ -139,12 +149,25 @@ class RolloutRunner:
                 bar.update(len(part))
         return Episodes.concatenate(parts)
 
+    def film(self, shots: list[tuple[PolicySpec, int]], camera: Camera) -> list[np.ndarray]:
+        """The frames of each (policy, reset seed) episode of ``shots`` (see :mod:`experts.filming`), the
+        episodes spread over the workers."""
+        if self.workers <= 1:
+            return [self._local_envs().film(spec, seed, camera) for spec, seed in shots]
+        films = list(self._worker_pool().map(_worker_film, *zip(*shots, strict=True), [camera] * len(shots)))
+        count_env_steps(len(films) * self.horizon)  # taken in a worker: count them here
+        return films
+
+    def _local_envs(self) -> _LockstepEnvs:
+        if self._local is None:
+            self._local = _LockstepEnvs(self.env_id, self.horizon, self.n_envs, self.goal_ok)
+        return self._local
+
     def _chunks(self, spec: PolicySpec, chunks: list[np.ndarray]) -> Iterator[Episodes]:
         """The episodes of each chunk, in order, as they finish."""
         if self.workers <= 1:
-            if self._local is None:
-                self._local = _LockstepEnvs(self.env_id, self.horizon, self.n_envs, self.goal_ok)
-            yield from (self._local.run_chunk(spec, c, i) for i, c in enumerate(chunks))
+            local = self._local_envs()
+            yield from (local.run_chunk(spec, c, i) for i, c in enumerate(chunks))
         else:
             pool = self._worker_pool()
             for part in pool.map(_worker_chunk, [spec] * len(chunks), chunks, range(len(chunks))):

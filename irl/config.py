@@ -279,9 +279,16 @@ class EvaluateConfig:
 
 @dataclass
 class ReportConfig:
-    """[report]: figures."""
+    """[report]: figures and clips."""
 
     path_episodes: int = _positive_int(4, "episodes drawn in the end-effector path figure")
+    videos: int = _spec(
+        2,
+        "an integer >= 0",
+        lambda v: v >= 0,
+        "evaluation episodes filmed per policy (expert, BC, task-only, each mixture) as an animated "
+        "image in the report; 0: no clips",
+    )
 
 
 @dataclass

@@ -35,6 +35,8 @@ ARTIFACTS = [
     "report/weights.png",
     "report/mu_components.png",
     "report/paths.png",
+    "report/reward_max-margin.png",
+    "report/reward_projection.png",
 ]
 
 
@@ -104,7 +106,11 @@ def test_report_table_lists_every_policy(smoke_run):
     assert [r.split(" | ")[0][2:].removesuffix(" \u2020") for r in rows[1:]] == list(evaluation["policies"])
     expert_row = next(r for r in rows if r.startswith("| expert |"))
     assert re.search(r"\| 1\.000 \(0\.\d{3}-1\.000\) \|", expert_row)
-    assert html.count("data:image/png;base64,") == 5 and "<table>" in html
+    assert html.count("data:image/png;base64,") == 7 and "<table>" in html  # 5 figures, 2 reward maps
+    assert "Reward heat map, max-margin: the recovered reward (mean w)" in html
+    # [report] videos = 1 in the smoke config: one clip each of expert, BC and the two mixtures.
+    assert html.count("data:image/gif;base64,") == 4 and "<h2>Rollout clips</h2>" in html
+    assert "![bc: evaluation episode 1](clip_bc.gif)" in markdown
     assert "stable-baselines3 2.9.2" in markdown and "[irl]" in markdown
 
 
@@ -163,6 +169,16 @@ def test_a_report_edit_redraws_from_every_evaluated_path_without_reevaluating(sm
     markdown = (smoke_run / "report/report.md").read_text()
     assert "path_episodes = 3" in markdown
     assert "random pi^(0) included" in markdown and "apprentices pi^(1..n) only" in markdown
+
+
+def test_videos_0_leaves_the_clips_out(smoke_run, tmp_path):
+    smoke_run = _own_copy(smoke_run, tmp_path)
+    assert (smoke_run / "report/clip_max-margin_mixture.gif").is_file()
+    assert main(["report", "--run-dir", str(smoke_run), "--set", "report.videos=0"]) == 0
+    html = (smoke_run / "report/index.html").read_text()
+    assert "data:image/gif" not in html and "Rollout clips" not in html
+    assert not list((smoke_run / "report").glob("clip_*")), "an earlier report's clips are removed"
+    assert (smoke_run / "report/reward_projection.png").is_file()
 
 
 def test_a_run_without_a_style_has_no_style_columns_or_task_only_agent(smoke_run):
@@ -226,9 +242,8 @@ def test_a_forced_learn_redoes_the_shared_work_too(tmp_path):
 def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches_the_report(
     smoke_run, tmp_path, capsys
 ):
-    from irl.pipeline.history import load_history
+    from irl.pipeline.history import load_history, transfer_weights
     from irl.pipeline.rundir import TRUE_REWARD_AGENT
-    from irl.pipeline.transfer import transfer_weights
 
     run = _own_copy(smoke_run, tmp_path)
     envs = 'transfer.envs=["PandaReach-v3", "PandaReachJoints-v3"]'
@@ -308,7 +323,7 @@ def _history(ws, lam):
 
 
 def test_transfer_weights_by_each_rule():
-    from irl.pipeline.transfer import transfer_weights
+    from irl.pipeline.history import transfer_weights
 
     ws = [None, [3.0, 0.0], [0.0, -1.0], [0.0, 2.0]]
     history = _history(ws, [0.2, 0.5, 0.3])

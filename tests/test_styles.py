@@ -239,7 +239,13 @@ def test_a_style_report_has_style_columns_figures_and_the_finding(style_run):
     report = (style_run / "report" / "report.md").read_text()
     assert "violation (95% CI)" in report and "min clearance (m)" in report
     assert "The task-only agent enters the zone in" in report.splitlines()[2]
-    for figure in ("style.png", "reward_vs_true.png", "paths.png"):
+    for figure in (
+        "style.png",
+        "reward_vs_true.png",
+        "paths.png",
+        "reward_true.png",
+        "reward_max-margin.png",
+    ):
         assert (style_run / "report" / figure).stat().st_size > 1000
 
 

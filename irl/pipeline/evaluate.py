@@ -32,6 +32,13 @@ def mixture_draw(lam: np.ndarray, episodes: int, rng: Any) -> np.ndarray:
     return rng.choice(len(lam), size=episodes, p=lam)
 
 
+def mixture_choice(config: Config, method: str, lam: np.ndarray) -> np.ndarray:
+    """The run's draw for ``method``'s mixture: which of its apprentices (index into the mixture) plays
+    each evaluation episode. The report films the same episodes."""
+    rng = stream_rng(Stream.EVALUATION, config.run.seed, salt=1 + list(config.irl.methods).index(method))
+    return mixture_draw(lam, config.evaluate.episodes, rng)
+
+
 def mixture_of(components: Sequence[Episodes], choice: np.ndarray) -> Episodes:
     """The mixture's episodes from its components' own episodes on the same seeds, with no new rollout.
 
@@ -156,8 +163,7 @@ def _score_method(
     if not set(mixture.indices) <= {it.index for it in history.apprentices}:
         raise UserError(f"{paths.history(method)}: its mixture names policies without a model; rerun learn")
     lam = np.asarray(mixture.lam)
-    rng = stream_rng(Stream.EVALUATION, config.run.seed, salt=1 + list(config.irl.methods).index(method))
-    choice = mixture_draw(lam, len(seeds), rng)
+    choice = mixture_choice(config, method, lam)
     # Abbeel & Ng's other output rule: the one apprentice whose mu (the loop's estimate) is closest to mu_E.
     closest = min(history.apprentices, key=lambda it: it.distance_to_expert, default=None)
     rolled_out = {mixture.indices[j] for j in np.unique(choice)} | ({closest.index} if closest else set())

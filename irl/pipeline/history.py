@@ -83,3 +83,17 @@ def load_history(path: Path, method: str) -> HistoryRecord:
     if [it.index for it in history.iterations] != list(range(len(history.iterations))):
         raise UserError(f"{path}: iterations are not numbered 0, 1, 2, ...; rerun `irl learn --force`")
     return history
+
+
+def transfer_weights(history: HistoryRecord, rule: str) -> tuple[list[int], np.ndarray]:
+    """(the apprentices whose w it comes from, w) by ``rule``: "mean", "largest-lambda" or "last"."""
+    trained = {it.index: np.asarray(it.w, dtype=np.float64) for it in history.apprentices}
+    if rule == "mean":
+        return list(trained), np.mean([w / np.linalg.norm(w) for w in trained.values()], axis=0)
+    if rule == "last":
+        index = max(trained)
+    else:
+        mixture = history.mixture
+        weights = dict(zip(mixture.indices, np.round(mixture.lam, 9), strict=True))
+        index = max(weights, key=lambda i: (weights[i], i))
+    return [index], trained[index]

@@ -35,25 +35,11 @@ from features import LinearReward
 from irl.config import Config
 from irl.pipeline.evaluate import true_task_scores
 from irl.pipeline.freshness import Log
-from irl.pipeline.history import load_history
+from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
 from irl.pipeline.rundir import TRUE_REWARD_AGENT, RunPaths
-from irl.pipeline.schemas import HistoryRecord, TransferResults
+from irl.pipeline.schemas import TransferResults
 from irl.pipeline.wiring import agent_settings, feature_map_of, rollout_runner, true_weights
-
-
-def transfer_weights(history: HistoryRecord, rule: str) -> tuple[list[int], np.ndarray]:
-    """(the apprentices whose w it comes from, w) by ``rule``: "mean", "largest-lambda" or "last"."""
-    trained = {it.index: np.asarray(it.w, dtype=np.float64) for it in history.apprentices}
-    if rule == "mean":
-        return list(trained), np.mean([w / np.linalg.norm(w) for w in trained.values()], axis=0)
-    if rule == "last":
-        index = max(trained)
-    else:
-        mixture = history.mixture
-        weights = dict(zip(mixture.indices, np.round(mixture.lam, 9), strict=True))
-        index = max(weights, key=lambda i: (weights[i], i))
-    return [index], trained[index]
 
 
 def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:

@@ -219,8 +219,14 @@ def _baselines_html(baselines) -> str:  # noqa: ANN001
     return f"<h2>Baselines and transfer</h2>{lead}<p>{esc(BASELINES_NOTE)}</p>{html_table(rows, header)}"
 
 
+CLIPS_NOTE = (
+    "Each policy replays its first evaluation episodes (same reset seeds; for a mixture, the apprentice "
+    "the evaluation drew), filmed by PyBullet's Tiny renderer; the green ball is the goal."
+)
+
+
 def markdown_document(
-    rows, summary, figures, config_text, versions, evaluation, finding=None, baselines=None
+    rows, summary, figures, config_text, versions, evaluation, finding=None, baselines=None, clips=None
 ) -> str:  # noqa: ANN001
     parts = [
         "# Apprenticeship learning report",
@@ -233,6 +239,8 @@ def markdown_document(
         *[f"- {line}" for line in summary],
         "## Figures",
         *[f"### {title}\n\n![{title}]({name})" for name, title in figures.items()],
+        *(["## Rollout clips", CLIPS_NOTE] if clips else []),
+        *[f"### {title}\n\n![{title}]({name})" for name, title in (clips or {}).items()],
         "## Configuration",
         f"```toml\n{config_text}```",
         "## Library versions",
@@ -242,7 +250,16 @@ def markdown_document(
 
 
 def html_document(
-    rows, summary, figures, config_text, versions, evaluation, out: Path, finding=None, baselines=None
+    rows,
+    summary,
+    figures,
+    config_text,
+    versions,
+    evaluation,
+    out: Path,
+    finding=None,
+    baselines=None,
+    clips=None,
 ) -> str:  # noqa: ANN001
     esc = html.escape
     lead = f"<p><b>{esc(finding)}</b></p>" if finding else ""
@@ -251,6 +268,13 @@ def html_document(
         f"{base64.b64encode((out / name).read_bytes()).decode()}'>"
         for name, title in figures.items()
     )
+    films = "".join(
+        f"<figure style='display:inline-block'><img alt='{esc(title)}' src='data:image/gif;base64,"
+        f"{base64.b64encode((out / name).read_bytes()).decode()}'>"
+        f"<figcaption>{esc(title)}</figcaption></figure>"
+        for name, title in (clips or {}).items()
+    )
+    films = f"<h2>Rollout clips</h2><p>{esc(CLIPS_NOTE)}</p>{films}" if films else ""
     return f"""{html_head("Apprenticeship learning report")}
 <h1>Apprenticeship learning report</h1>{lead}
 <p>{esc(evaluation_lead(evaluation))}</p>
@@ -258,6 +282,7 @@ def html_document(
 {_baselines_html(baselines)}
 <h2>IRL runs</h2><p>{esc(BOUNDS_NOTE)}</p><ul>{"".join(f"<li>{esc(s)}</li>" for s in summary)}</ul>
 <h2>Figures</h2>{images}
+{films}
 <h2>Configuration</h2><pre>{esc(config_text)}</pre>
 <h2>Library versions</h2><ul>{"".join(f"<li>{esc(k)} {esc(v)}</li>" for k, v in versions.items())}</ul>
 </body></html>

@@ -1,11 +1,16 @@
 """The report stage: tables and figures built only from the run's files, never by retraining."""
 
+import numpy as np
+
 from common.files import write_text
 from features.maps import REACH_THRESHOLD
-from irl.pipeline.history import load_history
+from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import load_evaluation, load_transfer_results
+from irl.pipeline.schemas import HistoryRecord
+from irl.pipeline.wiring import feature_map_of, true_weights
 from irl.report.baselines import baseline_columns, baseline_finding, baseline_rows
+from irl.report.clips import write_clips
 from irl.report.document import (
     html_document,
     markdown_document,
@@ -24,10 +29,12 @@ from irl.report.figures import (
     plot_style_per_iteration,
     plot_weights,
 )
+from irl.report.reward_maps import plot_reward_map
 
 
 def run_report(job: StageJob) -> None:
-    """Write ``report/index.html``, ``report/report.md`` and the PNG figures from the run's files."""
+    """Write ``report/index.html``, ``report/report.md``, the PNG figures and the clips from the run's
+    files."""
     config, paths, log = job.config, job.paths, job.log
     methods = list(config.irl.methods)
     out = paths.report_dir
@@ -56,6 +63,8 @@ def run_report(job: StageJob) -> None:
     plot_paths(
         paths.evaluation_paths, shown, config.report.path_episodes, REACH_THRESHOLD, out / "paths.png", style
     )
+    figures.update(draw_reward_maps(job, histories))
+    clips = write_clips(config, paths, histories, log)
     rows = table_rows(evaluation)
     summary = summary_lines(histories)
     finding = style_finding(evaluation, methods)
@@ -70,10 +79,36 @@ def run_report(job: StageJob) -> None:
     libraries = versions()
     write_text(
         out / "report.md",
-        markdown_document(rows, summary, figures, config_text, libraries, evaluation, finding, baselines),
+        markdown_document(
+            rows, summary, figures, config_text, libraries, evaluation, finding, baselines, clips
+        ),
     )
     write_text(
         out / "index.html",
-        html_document(rows, summary, figures, config_text, libraries, evaluation, out, finding, baselines),
+        html_document(
+            rows, summary, figures, config_text, libraries, evaluation, out, finding, baselines, clips
+        ),
     )
+    for stale in [*out.glob("clip_*.gif"), *out.glob("reward_*.png")]:
+        if stale.name not in figures and stale.name not in clips:  # from an earlier report of other settings
+            stale.unlink()
     log(f"report: {out / 'index.html'}")
+
+
+def draw_reward_maps(job: StageJob, histories: dict[str, HistoryRecord]) -> dict[str, str]:
+    """Per method the heat map of its recovered reward, the w that ``irl transfer`` trains on
+    (``[transfer] reward``), and in a style run that of w*: file name -> title."""
+    config, paths = job.config, job.paths
+    rule = config.transfer.reward
+    with np.load(paths.evaluation_paths) as data:
+        expert_paths = (data["expert/achieved_goal"], data["expert/desired_goal"])
+    feature_map, style = feature_map_of(config), config.run_style
+    rewards = {
+        f"reward_{m}.png": (f"{m}: the recovered reward ({rule} w)", transfer_weights(h, rule)[1])
+        for m, h in histories.items()
+    }
+    if style.active:
+        rewards["reward_true.png"] = (f"The true reward w* ({style.name})", true_weights(config)[0])
+    for name, (title, w) in rewards.items():
+        plot_reward_map(feature_map, w, title, expert_paths, style, paths.report_dir / name)
+    return {name: f"Reward heat map, {title}" for name, (title, _) in rewards.items()}
