@@ -21,13 +21,14 @@ def save_demos(path: Path, episodes: Episodes, *, env_id: str, seed: int) -> Non
     write_npz(path, {**arrays, **{k: np.asarray(v) for k, v in meta.items()}})
 
 
-def load_demos(path: Path, *, env_id: str, horizon: int) -> Episodes:
-    """Load and validate ``demos.npz`` against the run's env id and horizon.
+def load_demos(
+    path: Path, *, env_id: str, horizon: int, fix: str = "regenerate it with `irl demos --force`"
+) -> Episodes:
+    """Load and validate ``demos.npz`` (or a file of its schema) against the run's env id and horizon.
 
     Raises:
-        UserError: one line naming the file and the problem, for anything that is not a valid file.
+        UserError: one line naming the file, the problem and ``fix``, for anything not a valid file.
     """
-    fix = "regenerate it with `irl demos --force`"
     if not path.is_file():
         raise UserError(f"demonstrations {path} do not exist; run `irl demos` first")
     try:

@@ -63,6 +63,11 @@ def _parser() -> argparse.ArgumentParser:
         "--algo", choices=("td3", "ddpg", "scripted"), help="= --set expert.algo="
     )
     commands["demos"].add_argument("--episodes", type=int, help="= --set demos.episodes=")
+    commands["demos"].add_argument(
+        "--export-minari",
+        metavar="ID",
+        help="then write the demonstrations as the new local Minari dataset ID (e.g. panda/reach-expert-v0)",
+    )
     for stage in STAGES:
         if stage.per_method:
             commands[stage.name].add_argument(
@@ -154,6 +159,10 @@ def run(args: argparse.Namespace) -> None:
         else:
             methods = [args.method] if getattr(args, "method", None) else None
             run_stage(args.stage, config, paths, args.force, _log, methods)
+            if getattr(args, "export_minari", None):
+                from irl.pipeline.demos import export_demos
+
+                export_demos(config, paths, args.export_minari, _log)
     return None
 
 

@@ -157,6 +157,30 @@ class DemosConfig:
         "the demonstrations' (and the loop's mu estimates') goals: a goal shift; every policy is still "
         "scored on the whole workspace, goals inside (seen) and outside (unseen) the region apart",
     )
+    source: str = _spec(
+        "expert",
+        "'expert', a local Minari dataset id or a path ending in .npz",
+        lambda v: bool(v) and not any(c.isspace() for c in v),
+        "where the demonstrations come from: 'expert' (the expert stage's rollouts), a local Minari "
+        "dataset id (`irl demos --export-minari` writes one) or a .npz of demos.npz's schema; imported, "
+        "the first `episodes` of it are the demonstrations and no expert is made",
+    )
+    short_episodes: str = _choice(
+        "refuse",
+        ("refuse", "hold"),
+        "an imported episode shorter than [run] horizon: refuse the dataset, or hold its last state to "
+        "the horizon (zero actions, the reward of that state)",
+    )
+
+    @property
+    def imported(self) -> bool:
+        """Whether the demonstrations come from a dataset instead of the expert stage."""
+        return self.source != "expert"
+
+    @property
+    def source_is_file(self) -> bool:
+        """An imported .npz of demos.npz's schema (else, when imported, a Minari dataset id)."""
+        return self.source.endswith(".npz")
 
 
 def _parses_as_region(text: str) -> bool:
@@ -396,6 +420,11 @@ def config_from_dict(raw: dict[str, Any], source: str) -> Config:
 def _check_goals(config: Config, source: str) -> None:
     """A goal region must hold goals (with the style's filter); transfer envs must be readable by phi."""
     keep = config.demo_goal_filter()
+    if config.demo_region is not None and config.demos.imported:
+        raise UserError(
+            f"{source}: demos.goal_region draws the expert's demonstration goals, and demos.source = "
+            f"{config.demos.source!r} imports them; set one of them back (goal_region = 'none')"
+        )
     if config.demo_region is not None:
         goals = np.random.default_rng(0).uniform(GOAL_LOW, GOAL_HIGH, size=(2000, 3))
         share = float(np.mean([bool(keep(g)) for g in goals]))

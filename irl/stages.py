@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 from irl.config import Config
 from irl.pipeline.freshness import StageFiles
 from irl.pipeline.rundir import RunPaths
+from irl.pipeline.wiring import demo_source_files
 
 if TYPE_CHECKING:
     from irl.pipeline.job import StageJob
@@ -88,8 +89,8 @@ def _load_report() -> StageFunction:
 
 
 def _expert_files(config: Config, paths: RunPaths) -> tuple[Path, ...]:
-    scripted = config.expert.algo == "scripted"
-    return (paths.expert_metrics, paths.expert_episodes) + (() if scripted else (paths.expert_model,))
+    no_model = config.expert.algo == "scripted" or config.demos.imported
+    return (paths.expert_metrics, paths.expert_episodes) + (() if no_model else (paths.expert_model,))
 
 
 def _task_only_files(config: Config, paths: RunPaths) -> tuple[Path, ...]:
@@ -140,11 +141,12 @@ class Stage:
 STAGES: tuple[Stage, ...] = (
     Stage(
         "expert",
-        "train (or script) the expert and score it",
+        "train (or script) the expert and score it; with [demos] source, import and score that dataset",
         _load_expert,
-        sections=("run", "expert", "style"),
+        sections=("run", "expert", "style", "demos.source", "demos.short_episodes"),
         outputs=_expert_files,
         target="expert/metrics.json",
+        extra_inputs=lambda config, paths: demo_source_files(config),
     ),
     Stage(
         "task-only",

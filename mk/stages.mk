@@ -12,7 +12,7 @@ TRANSFER := $(RUN)/transfer/results.json
 REPORT := $(RUN)/report/index.html
 STAGE_TARGETS := expert task-only demos features bc learn evaluate transfer report
 
-## expert   : train (or script) the expert and score it
+## expert   : train (or script) the expert and score it; with [demos] source, import and score that dataset
 expert: $(EXPERT)
 $(EXPERT): $(P)/expert.toml
 	$(IRL) expert --run-dir $(RUN)

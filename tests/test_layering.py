@@ -1,7 +1,8 @@
 """The dependency direction of the design, from numpy up to the command line.
 
-common, features (numpy) <- irl.maths (+ cvxpy, scipy) <- experts (+ SB3, torch, the simulator; never
-irl) <- irl.pipeline, irl.bench, irl.cli <- irl.report (+ matplotlib, nowhere else); Ray only in irl.sweep.
+common, features (numpy) <- irl.maths (+ cvxpy, scipy) <- experts (+ SB3, torch, the simulator, minari;
+never irl) <- irl.pipeline, irl.bench, irl.cli <- irl.report (+ matplotlib, nowhere else); Ray only in
+irl.sweep.
 """
 
 import ast
@@ -58,7 +59,17 @@ def test_irl_maths_needs_only_numpy_cvxpy_and_features(path):
 
 @pytest.mark.parametrize("path", _files("experts"), ids=_ids)
 def test_the_simulator_layer_never_imports_irl(path):
-    allowed = {"numpy", "common", "features", "experts", "torch", "stable_baselines3", "gymnasium", "tqdm"}
+    allowed = {
+        "numpy",
+        "common",
+        "features",
+        "experts",
+        "torch",
+        "stable_baselines3",
+        "gymnasium",
+        "tqdm",
+        "minari",
+    }
     assert _outside(_imports(path), allowed | {"panda_gym", "pybullet"}) == set()
 
 

@@ -20,13 +20,14 @@ from irl.pipeline.wiring import expert_policy, rollout_runner
 def shots(
     config: Config, paths: RunPaths, histories: dict[str, HistoryRecord]
 ) -> dict[str, list[PolicySpec]]:
-    """Per filmed policy (expert, BC, task-only in a style run, each mixture), the policy that plays each of
+    """Per filmed policy (the expert unless imported, BC, task-only in a style run, each mixture), the policy
+    that plays each of
     its first ``[report] videos`` evaluation episodes."""
     count = config.report.videos
-    played: dict[str, list[PolicySpec]] = {
-        "expert": [expert_policy(config, paths)] * count,
-        "bc": [Cloned(paths.bc_policy)] * count,
-    }
+    played: dict[str, list[PolicySpec]] = {}
+    if not config.demos.imported:  # imported demonstrations have no expert to film
+        played["expert"] = [expert_policy(config, paths)] * count
+    played["bc"] = [Cloned(paths.bc_policy)] * count
     if config.run_style.active:
         played["task-only"] = [Saved(paths.task_only_model)] * count
     for method, history in histories.items():

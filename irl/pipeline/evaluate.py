@@ -9,6 +9,7 @@ import numpy as np
 from common.errors import UserError
 from common.files import read_json, write_npz
 from common.records import write_record
+from experts.demos import load_demos
 from experts.episodes import Episodes, load_episodes
 from experts.policies import Cloned, Random, Saved, behaviour_digest
 from experts.rollouts import RolloutRunner
@@ -228,10 +229,14 @@ def run_evaluate(job: StageJob) -> None:
     seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
     board = Scoreboard(config, mu_expert, log)
     with rollout_runner(config) as runner:
-        expert_episodes = _stored_expert_episodes(paths, seeds)
-        if expert_episodes is None:
-            expert_episodes = runner.run(expert_policy(config, paths), seeds)
-        board.add("expert", "expert", expert_episodes, expert_metrics.timesteps)
+        if config.demos.imported:  # no expert to play: its row is the demonstrations' own scores
+            demos = load_demos(paths.demos, env_id=run.env_id, horizon=run.horizon)
+            board.add("expert", "expert", demos, 0, scored_on="demonstrations")
+        else:
+            expert_episodes = _stored_expert_episodes(paths, seeds)
+            if expert_episodes is None:
+                expert_episodes = runner.run(expert_policy(config, paths), seeds)
+            board.add("expert", "expert", expert_episodes, expert_metrics.timesteps)
         board.add("random", "random", runner.run(Random((run.seed, Stream.EVALUATION)), seeds), 0)
         cost = {"train_epochs": bc["epochs"], "train_wall_s": bc["wall_s"]}  # no env step: a regression
         board.add("bc", "bc", runner.run(Cloned(paths.bc_policy), seeds), 0, **cost)

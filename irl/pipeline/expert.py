@@ -1,16 +1,20 @@
-"""The expert stage: train (or script) the demonstrator and score it on the true task."""
+"""The expert stage: train (or script) the demonstrator and score it on the true task; or, with an
+imported ``[demos] source``, read that dataset (checked against the run) and score its episodes."""
 
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
+from common.errors import UserError
 from common.records import write_record
+from experts.demos import load_demos
 from experts.episodes import Episodes, save_episodes
 from experts.policies import PolicySpec, Saved, Scripted
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
 from experts.training import PeriodicCheck, save_model, train
+from features.maps import REACH_THRESHOLD
 from irl.config import Config
 from irl.maths.stats import summarise_true_task
 from irl.maths.style import summarise_style
@@ -61,6 +65,9 @@ def run_expert(job: StageJob) -> None:
     config, paths, log = job.config, job.paths, job.log
     cfg, run, style = config.expert, config.run, config.run_style
     start = time.perf_counter()
+    if config.demos.imported:
+        _import_demonstrations(job)
+        return
     policy: PolicySpec
     train_metrics: dict[str, Any]
     with rollout_runner(config) as runner, tempfile.TemporaryDirectory() as tmp:
@@ -78,11 +85,56 @@ def run_expert(job: StageJob) -> None:
     save_episodes(paths.expert_episodes, episodes)
     metrics = expert_metrics(config, train_metrics, episodes, round(time.perf_counter() - start, 3))
     write_record(paths.expert_metrics, metrics)
+    _log_scores(job, metrics)
+
+
+def _import_demonstrations(job: StageJob) -> None:
+    """No expert: the imported dataset's episodes, in its order, stand where the expert's would, scored
+    from their own states (``expert/episodes.npz``, ``expert/metrics.json`` with algo "imported")."""
+    config, paths = job.config, job.paths
+    start = time.perf_counter()
+    episodes = imported_episodes(config)
+    paths.expert_model.unlink(missing_ok=True)
+    save_episodes(paths.expert_episodes, episodes)
+    training = {"algo": "imported", "timesteps": 0, "source": config.demos.source}
+    metrics = expert_metrics(config, training, episodes, round(time.perf_counter() - start, 3))
+    write_record(paths.expert_metrics, metrics)
+    _log_scores(job, metrics)
+
+
+def imported_episodes(config: Config) -> Episodes:
+    """Every episode of the ``[demos] source`` dataset, checked against the run."""
+    demos, run = config.demos, config.run
+    if demos.source_is_file:
+        path, fix = Path(demos.source), "point [demos] source at a file that `irl demos` wrote"
+        if not path.is_file():
+            raise UserError(f"[demos] source {path} does not exist; {fix}")
+        episodes = load_demos(path, env_id=run.env_id, horizon=run.horizon, fix=fix)
+        if len(episodes) < demos.episodes:
+            raise UserError(
+                f"demonstrations {demos.source} hold {len(episodes)} episodes, fewer than [demos] episodes = "
+                f"{demos.episodes}; lower it or record more"
+            )
+        return episodes
+    from experts.minari_io import import_episodes
+
+    return import_episodes(
+        demos.source,
+        env_id=run.env_id,
+        horizon=run.horizon,
+        episodes=demos.episodes,
+        threshold=REACH_THRESHOLD,
+        short=demos.short_episodes,
+    )
+
+
+def _log_scores(job: StageJob, metrics: ExpertMetrics) -> None:
+    style = job.config.run_style
     kept = (
         "" if metrics.style is None else f", {style.name} violated in {metrics.style['violation_rate']:.1%}"
     )
     low, high = metrics.success_ci95
-    log(
+    job.log(
         f"expert: {metrics.algo} success {metrics.success_rate:.3f} (95% CI {low:.3f}-{high:.3f}) over "
         f"{metrics.eval_episodes} episodes, mean return {metrics.mean_return:.2f}{kept}, "
         f"{metrics.wall_s:.0f} s"

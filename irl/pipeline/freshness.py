@@ -35,8 +35,13 @@ class StageFiles:
 
 
 def digests(files: tuple[Path, ...], root: Path) -> Digests:
-    """SHA-256 of each file (None where missing), keyed by its path inside the run folder."""
-    return {str(p.relative_to(root)): file_digest(p) for p in files}
+    """SHA-256 of each file (None where missing), keyed by its path inside the run folder, or by its
+    absolute path for one outside it (an imported dataset)."""
+    return {_key(p, root): file_digest(p) for p in files}
+
+
+def _key(path: Path, root: Path) -> str:
+    return str(path.relative_to(root)) if path.is_relative_to(root) else str(path.resolve())
 
 
 def read_record(path: Path) -> Any:

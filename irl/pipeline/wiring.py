@@ -7,6 +7,7 @@ that need them, so a stage that only reads files (features, report) starts witho
 import contextlib
 import dataclasses
 from collections.abc import Iterator
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -111,3 +112,16 @@ def true_reward(config: Config) -> LinearReward | None:
         return None
     w_star, c = true_weights(config)
     return LinearReward(feature_map_of(config), w_star, -c)
+
+
+def demo_source_files(config: Config) -> tuple[Path, ...]:
+    """The files an imported ``[demos] source`` is made of (none for the expert's own demonstrations):
+    inputs of the expert stage, so that a changed dataset is imported again."""
+    demos = config.demos
+    if not demos.imported:
+        return ()
+    if demos.source_is_file:
+        return (Path(demos.source),)
+    from experts.minari_io import dataset_files
+
+    return dataset_files(demos.source)

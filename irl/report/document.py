@@ -52,6 +52,8 @@ def columns(evaluation: EvaluationRecord) -> tuple[str, ...]:
 
 #: Marks an apprentice scored on the episodes of its mu estimate instead of the evaluation episodes.
 MU_MARK = " †"
+#: Marks the expert row of imported demonstrations: their own scores, there being no expert to play.
+DEMOS_MARK = " (demonstrations)"
 
 
 def evaluation_lead(evaluation: EvaluationRecord) -> str:
@@ -61,10 +63,15 @@ def evaluation_lead(evaluation: EvaluationRecord) -> str:
         "disjoint from training; success = end-effector within 5 cm of the goal at the last step. "
         "Normalised scores are (score - random) / (expert - random)."
     )
+    if evaluation.policies["expert"].get("scored_on") == "demonstrations":
+        lead += (
+            " The demonstrations were imported ([demos] source): the expert row holds their own scores, "
+            "computed from their states, and there is no expert to play the evaluation episodes."
+        )
     if any(entry.get("scored_on") == "mu" for entry in evaluation.policies.values()):
         lead += (
-            f"{MU_MARK.strip()} An apprentice in no mixture is scored on the episodes the loop estimated its "
-            "mu from (the learn stage's mu seeds, fewer episodes, also disjoint from training): only the "
+            f" {MU_MARK.strip()} An apprentice in no mixture is scored on the episodes the loop estimated "
+            "its mu from (the learn stage's mu seeds, fewer episodes, also disjoint from training): only the "
             'per-iteration figures use it (`[evaluate] apprentices = "all"` rolls it out too).'
         )
     return lead
@@ -88,7 +95,7 @@ def table_rows(evaluation: EvaluationRecord) -> list[list[str]]:
                 style.append(f"{kept['min_clearance']:.3f}")
         rows.append(
             [
-                name + (MU_MARK if entry.get("scored_on") == "mu" else ""),
+                name + {"mu": MU_MARK, "demonstrations": DEMOS_MARK}.get(entry.get("scored_on", ""), ""),
                 f"{entry['success_rate']:.3f} ({lo:.3f}-{hi:.3f})",
                 f"{entry['mean_return']:.2f} ({rlo:.2f} to {rhi:.2f})",
                 *style,
