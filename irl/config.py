@@ -167,7 +167,7 @@ class DemosConfig:
     )
     short_episodes: str = _choice(
         "refuse",
-        ("refuse", "hold"),
+        ("refuse", "hold"),  # experts.minari_io.SHORT_RULES (this module loads nothing of experts)
         "an imported episode shorter than [run] horizon: refuse the dataset, or hold its last state to "
         "the horizon (zero actions, the reward of that state)",
     )
