@@ -21,6 +21,14 @@ def save_demos(path: Path, episodes: Episodes, *, env_id: str, seed: int) -> Non
     write_npz(path, {**arrays, **{k: np.asarray(v) for k, v in meta.items()}})
 
 
+def require_episodes(source: str, have: int, need: int) -> None:
+    """Refuse demonstrations ``source`` holding fewer than the run's ``[demos] episodes``."""
+    if have < need:
+        raise UserError(
+            f"{source} holds {have} episodes, fewer than [demos] episodes = {need}; lower it or record more"
+        )
+
+
 def load_demos(
     path: Path, *, env_id: str, horizon: int, fix: str = "regenerate it with `irl demos --force`"
 ) -> Episodes:

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from common.errors import UserError
+from experts.demos import require_episodes
 from experts.episodes import Episodes
 
 SHORT_RULES = ("refuse", "hold")
@@ -138,11 +139,7 @@ def import_episodes(
             f"{where} was recorded on {recorded_on}, this run uses {env_id}; record it on {env_id}"
         )
     _check_spaces(where, dataset.observation_space, dataset.action_space, env_id)
-    if dataset.total_episodes < episodes:
-        raise UserError(
-            f"{where} holds {dataset.total_episodes} episodes, fewer than [demos] episodes = {episodes}; "
-            "lower it or record more"
-        )
+    require_episodes(where, dataset.total_episodes, episodes)  # before reading any episode
     indices = list(range(dataset.total_episodes))
     seeds = [meta.get("seed") for meta in dataset.storage.get_episode_metadata(indices)]
     parts = [

@@ -21,8 +21,7 @@ def shots(
     config: Config, paths: RunPaths, histories: dict[str, HistoryRecord]
 ) -> dict[str, list[PolicySpec]]:
     """Per filmed policy (the expert unless imported, BC, task-only in a style run, each mixture), the policy
-    that plays each of
-    its first ``[report] videos`` evaluation episodes."""
+    that plays each of its first ``[report] videos`` evaluation episodes."""
     count = config.report.videos
     played: dict[str, list[PolicySpec]] = {}
     if not config.demos.imported:  # imported demonstrations have no expert to film

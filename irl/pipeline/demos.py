@@ -1,7 +1,6 @@
 """The demos stage: roll the expert out into ``demos.npz``."""
 
-from common.errors import UserError
-from experts.demos import load_demos, save_demos
+from experts.demos import load_demos, require_episodes, save_demos
 from experts.episodes import load_episodes
 from experts.seeding import Stream, episode_seeds
 from irl.config import Config
@@ -18,11 +17,7 @@ def run_demos(job: StageJob) -> None:
     run = config.run
     if config.demos.imported:
         episodes = load_episodes(paths.expert_episodes, "rerun `irl expert --force`")
-        if len(episodes) < config.demos.episodes:
-            raise UserError(
-                f"{config.demos.source} holds {len(episodes)} episodes, fewer than [demos] episodes = "
-                f"{config.demos.episodes}; lower it or record more"
-            )
+        require_episodes(config.demos.source, len(episodes), config.demos.episodes)  # [demos] may have grown
         save_demos(
             paths.demos, episodes.take(slice(0, config.demos.episodes)), env_id=run.env_id, seed=run.seed
         )

@@ -8,7 +8,7 @@ from typing import Any
 
 from common.errors import UserError
 from common.records import write_record
-from experts.demos import load_demos
+from experts.demos import load_demos, require_episodes
 from experts.episodes import Episodes, save_episodes
 from experts.policies import PolicySpec, Saved, Scripted
 from experts.rollouts import RolloutRunner
@@ -110,11 +110,7 @@ def imported_episodes(config: Config) -> Episodes:
         if not path.is_file():
             raise UserError(f"[demos] source {path} does not exist; {fix}")
         episodes = load_demos(path, env_id=run.env_id, horizon=run.horizon, fix=fix)
-        if len(episodes) < demos.episodes:
-            raise UserError(
-                f"demonstrations {demos.source} hold {len(episodes)} episodes, fewer than [demos] episodes = "
-                f"{demos.episodes}; lower it or record more"
-            )
+        require_episodes(f"demonstrations {path}", len(episodes), demos.episodes)
         return episodes
     from experts.minari_io import import_episodes
 
