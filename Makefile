@@ -23,7 +23,7 @@ P := $(RUN)/params
 include mk/stages.mk
 .PHONY: $(STAGE_TARGETS)
 
-.PHONY: help install run status sweep curve test test-all lint bench generated
+.PHONY: help install install-peers run status sweep curve test test-all test-peers lint bench generated
 
 ## help     : list the targets
 help:
@@ -36,6 +36,15 @@ $(INSTALLED): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip
 	$(VENV)/bin/pip install --quiet -e '.[dev,sweep]'
+	touch $@
+
+## install-peers: add GAIL and AIRL (imitation 1.0.1, without its outdated pins) for `make peers`
+IMITATION := imitation==1.0.1
+PEERS_INSTALLED := $(VENV)/.peers-installed
+install-peers: $(PEERS_INSTALLED)
+$(PEERS_INSTALLED): $(INSTALLED)
+	$(VENV)/bin/pip install --quiet -e '.[dev,sweep,peers]'
+	$(VENV)/bin/pip install --quiet --no-deps $(IMITATION)
 	touch $@
 
 $(PARAMS) &: $(CONFIG) | $(INSTALLED)
@@ -63,9 +72,13 @@ curve: | $(INSTALLED)
 test: | $(INSTALLED)
 	$(VENV)/bin/python -m pytest
 
-## test-all : every test, the slow end-to-end, fault and benchmark ones included (CI runs both)
+## test-all : every test of the default install, the slow end-to-end, fault and benchmark ones included
 test-all: | $(INSTALLED)
-	$(VENV)/bin/python -m pytest -m ''
+	$(VENV)/bin/python -m pytest -m 'not peers'
+
+## test-peers: install the peers extra, then test `irl peers` (GAIL and AIRL on a tiny budget)
+test-peers: $(PEERS_INSTALLED)
+	$(VENV)/bin/python -m pytest -m peers
 
 ## bench    : benchmarks on RUN (needs its features stage) -> runs/bench.json
 bench: $(FEATURES)

@@ -10,6 +10,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from common.errors import UserError
 from common.files import file_digest
 from features.styles import Style
 
@@ -124,15 +125,40 @@ class SB3Policy:
         return cls(load_model(path, like))
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self._act({key: torch.as_tensor(value) for key, value in obs.items()})
+
+    def _act(self, observation: Any) -> np.ndarray:
         with torch.no_grad():
-            tensors = {key: torch.as_tensor(value) for key, value in obs.items()}
-            actions = self.policy._predict(tensors, deterministic=True).numpy()
+            actions = self.policy._predict(observation, deterministic=True).numpy()
         if self.policy.squash_output:
             actions = self.policy.unscale_action(actions)
         else:
             space = self.policy.action_space
             actions = np.clip(actions, space.low, space.high)
         return np.asarray(actions, dtype=np.float32)
+
+
+class FlatInputSB3Policy(SB3Policy):
+    """A saved SB3 model that reads :func:`experts.bc.policy_inputs` (state, then goal) as one vector:
+    GAIL's and AIRL's PPO generators (:mod:`experts.adversarial`)."""
+
+    @classmethod
+    def load(cls, path: Path, like: Any = None) -> "SB3Policy":
+        from stable_baselines3 import PPO
+
+        if not path.is_file():
+            raise UserError(f"model file {path} does not exist; run `irl peers` first")
+        try:
+            return cls(PPO.load(path, device="cpu"))
+        except Exception as exc:  # noqa: BLE001  (SB3 raises many types for a bad file)
+            raise UserError(
+                f"model file {path} cannot be loaded as PPO ({exc}); rerun `irl peers --force`"
+            ) from None
+
+    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        from experts.bc import policy_inputs
+
+        return self._act(torch.as_tensor(policy_inputs(obs)))
 
 
 # Picklable recipes for policies, so worker processes can build their own copy. ``build(chunk)`` is
@@ -183,7 +209,17 @@ class Cloned:
         return _cached_clone(self.path, file_digest(self.path))
 
 
-PolicySpec = Scripted | Random | Saved | Cloned
+@dataclass(frozen=True)
+class Generator:
+    """A saved PPO generator of GAIL or AIRL, on flattened inputs."""
+
+    path: Path
+
+    def build(self, chunk: int, like: Any = None) -> Policy:
+        return _cached_generator(self.path, file_digest(self.path))
+
+
+PolicySpec = Scripted | Random | Saved | Cloned | Generator
 
 
 def behaviour_digest(path: Path) -> str | None:
@@ -201,6 +237,11 @@ def behaviour_digest(path: Path) -> str | None:
 @functools.lru_cache(maxsize=8)
 def _cached_model(path: Path, digest: str | None, like: Any) -> SB3Policy:
     return SB3Policy.load(path, like)
+
+
+@functools.lru_cache(maxsize=4)
+def _cached_generator(path: Path, digest: str | None) -> SB3Policy:
+    return FlatInputSB3Policy.load(path)
 
 
 @functools.lru_cache(maxsize=4)

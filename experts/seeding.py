@@ -18,6 +18,7 @@ class Stream(IntEnum):
     EVALUATION = 5
     TASK_ONLY_TRAIN = 6
     TRANSFER_TRAIN = 7
+    PEERS_TRAIN = 8  # the generator envs of GAIL and AIRL (experts.adversarial)
 
 
 def stream_rng(stream: Stream, root_seed: int, salt: int = 0) -> np.random.Generator:

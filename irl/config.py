@@ -24,6 +24,8 @@ HER_STRATEGIES = ("future", "final", "episode")
 NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
 TRANSFER_REWARDS = ("mean", "largest-lambda", "last")
 EVALUATED_APPRENTICES = ("mixtures", "all")
+PEER_METHODS = ("gail", "airl")  # the adversarial learners of experts.adversarial
+PEER_ROUND_STEPS = 2048  # experts.adversarial.ROUND_STEPS: a budget below one round trains nothing
 
 
 def _spec(default: Any, allowed: str, check: Callable[[Any], bool], doc: str) -> Any:
@@ -287,6 +289,30 @@ class TransferConfig:
     seed: int = _spec(0, "an integer >= 0", lambda v: v >= 0, "root of the fresh agents' own seeds")
 
 
+def _budgets(v: Any) -> bool:
+    ints = bool(v) and all(isinstance(b, int) and not isinstance(b, bool) for b in v)
+    return ints and v[0] >= PEER_ROUND_STEPS and all(a < b for a, b in zip(v, v[1:], strict=False))
+
+
+@dataclass
+class PeersConfig:
+    """[peers]: GAIL and AIRL from imitation on the run's demonstrations (`irl peers`, an optional extra)."""
+
+    methods: list[str] = _spec(
+        list(PEER_METHODS),
+        "a non-empty list of " + ", ".join(PEER_METHODS),
+        lambda v: bool(v) and all(m in PEER_METHODS for m in v) and len(set(v)) == len(v),
+        "adversarial imitation methods `irl peers` trains",
+    )
+    budgets: list[int] = _spec(
+        [20480, 81920],
+        f"increasing integers, the first >= {PEER_ROUND_STEPS} (one round of the generator)",
+        _budgets,
+        "generator env steps at which each method's policy is kept and scored; the last: all its training",
+    )
+    seed: int = _spec(0, "an integer >= 0", lambda v: v >= 0, "root of the adversarial learners' own seeds")
+
+
 @dataclass
 class EvaluateConfig:
     """[evaluate]: scoring on the true task."""
@@ -327,6 +353,7 @@ class Config:
     apprentice: ApprenticeConfig = field(default_factory=ApprenticeConfig)
     bc: BCConfig = field(default_factory=BCConfig)
     transfer: TransferConfig = field(default_factory=TransferConfig)
+    peers: PeersConfig = field(default_factory=PeersConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
 

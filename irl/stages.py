@@ -82,6 +82,12 @@ def _load_transfer() -> StageFunction:
     return run_transfer
 
 
+def _load_peers() -> StageFunction:
+    from irl.pipeline.peers import run_peers
+
+    return run_peers
+
+
 def _load_report() -> StageFunction:
     from irl.report.stage import run_report
 
@@ -223,6 +229,16 @@ STAGES: tuple[Stage, ...] = (
         in_pipeline=False,
     ),
     Stage(
+        "peers",
+        "train GAIL and AIRL (imitation, an optional extra) on the demonstrations and score them",
+        _load_peers,
+        sections=("run", "expert.style", "style", "demos.goal_region", "features", "evaluate", "peers"),
+        outputs=lambda config, paths: (paths.peers_results,),
+        target="peers/results.json",
+        needs=("demos", "features"),
+        in_pipeline=False,
+    ),
+    Stage(
         "report",
         "write report/index.html, report.md and figures",
         _load_report,
@@ -230,7 +246,7 @@ STAGES: tuple[Stage, ...] = (
         outputs=lambda config, paths: (paths.report_dir / "index.html", paths.report_dir / "report.md"),
         target="report/index.html",
         needs=("evaluate", "learn"),
-        reads_if_present=("transfer",),
+        reads_if_present=("transfer", "peers"),
         extra_inputs=lambda config, paths: (paths.config,),
     ),
 )

@@ -1,6 +1,6 @@
 # Generated from irl/stages.py by `make generated`; do not edit (tests/test_stages.py checks it).
 
-PARAMS := $(P)/expert.toml $(P)/task-only.toml $(P)/demos.toml $(P)/features.toml $(P)/bc.toml $(P)/learn.toml $(P)/evaluate.toml $(P)/transfer.toml $(P)/report.toml
+PARAMS := $(P)/expert.toml $(P)/task-only.toml $(P)/demos.toml $(P)/features.toml $(P)/bc.toml $(P)/learn.toml $(P)/evaluate.toml $(P)/transfer.toml $(P)/peers.toml $(P)/report.toml
 EXPERT := $(RUN)/expert/metrics.json
 TASK_ONLY := $(RUN)/task_only/metrics.json
 DEMOS := $(RUN)/demos.npz
@@ -9,8 +9,9 @@ BC := $(RUN)/bc/metrics.json
 LEARN := $(RUN)/irl/summary.json
 EVALUATE := $(RUN)/evaluation.json
 TRANSFER := $(RUN)/transfer/results.json
+PEERS := $(RUN)/peers/results.json
 REPORT := $(RUN)/report/index.html
-STAGE_TARGETS := expert task-only demos features bc learn evaluate transfer report
+STAGE_TARGETS := expert task-only demos features bc learn evaluate transfer peers report
 
 ## expert   : train (or script) the expert and score it; with [demos] source, import and score that dataset
 expert: $(EXPERT)
@@ -52,6 +53,12 @@ transfer: $(TRANSFER) $(P)/report.toml $(EVALUATE) $(LEARN)
 	$(IRL) report --run-dir $(RUN)
 $(TRANSFER): $(P)/transfer.toml $(LEARN)
 	$(IRL) transfer --run-dir $(RUN)
+
+## peers    : train GAIL and AIRL (imitation, an optional extra) on the demonstrations and score them; not in run (minutes), redraws report
+peers: $(PEERS) $(P)/report.toml $(EVALUATE) $(LEARN)
+	$(IRL) report --run-dir $(RUN)
+$(PEERS): $(P)/peers.toml $(DEMOS) $(FEATURES)
+	$(IRL) peers --run-dir $(RUN)
 
 ## report   : write report/index.html, report.md and figures
 report: $(REPORT)

@@ -74,6 +74,18 @@ def true_task_scores(config: Config, episodes: Episodes, split: bool = True) -> 
     return entry
 
 
+def policy_scores(config: Config, episodes: Episodes, mu_expert: np.ndarray) -> dict[str, Any]:
+    """:func:`true_task_scores` with the episodes' mu and its distance to mu_E."""
+    estimate = estimate_feature_expectations(
+        features_of(episodes, feature_map_of(config)), config.features.gamma
+    )
+    return {
+        **true_task_scores(config, episodes),
+        "mu": estimate.mu.tolist(),
+        "mu_distance": float(np.linalg.norm(estimate.mu - mu_expert)),
+    }
+
+
 class Scoreboard:
     """True-task scores, style metrics (in a style run) and end-effector paths of every policy, by name.
 
@@ -83,7 +95,6 @@ class Scoreboard:
 
     def __init__(self, config: Config, mu_expert: np.ndarray, log: Log) -> None:
         self.config, self.mu_expert, self.log = config, mu_expert, log
-        self.feature_map, self.gamma = feature_map_of(config), config.features.gamma
         self.style = config.run_style
         self.scores: dict[str, dict[str, Any]] = {}
         self.paths: dict[str, np.ndarray] = {}
@@ -99,12 +110,9 @@ class Scoreboard:
         return self._played[digest]
 
     def add(self, name: str, kind: str, episodes: Episodes, train_steps: int, **extra: Any) -> None:
-        estimate = estimate_feature_expectations(features_of(episodes, self.feature_map), self.gamma)
         entry = {
             "kind": kind,
-            **true_task_scores(self.config, episodes),
-            "mu": estimate.mu.tolist(),
-            "mu_distance": float(np.linalg.norm(estimate.mu - self.mu_expert)),
+            **policy_scores(self.config, episodes, self.mu_expert),
             "train_env_steps": int(train_steps),
             **extra,
         }

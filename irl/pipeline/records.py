@@ -10,7 +10,7 @@ from common.files import read_json
 from common.records import read_record_file
 from irl.config import Config
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.schemas import EvaluationRecord, ExpertMetrics, TransferResults
+from irl.pipeline.schemas import EvaluationRecord, ExpertMetrics, PeerResults, TransferResults
 from irl.pipeline.wiring import feature_map_of
 
 
@@ -58,3 +58,10 @@ def load_transfer_results(paths: RunPaths) -> TransferResults | None:
     if not paths.transfer_results.is_file():
         return None
     return read_record_file(TransferResults, paths.transfer_results, "transfer results", "transfer")
+
+
+def load_peer_results(paths: RunPaths) -> PeerResults | None:
+    """``peers/results.json`` once ``irl peers`` has run, else None."""
+    if not paths.peers_results.is_file():
+        return None
+    return read_record_file(PeerResults, paths.peers_results, "peer results", "peers")

@@ -75,6 +75,17 @@ class RunPaths:
         return self.transfer_dir / "results.json"
 
     @property
+    def peers_dir(self) -> Path:
+        return self.root / "peers"
+
+    def peer(self, method: str) -> Path:
+        return self.peers_dir / method
+
+    @property
+    def peers_results(self) -> Path:
+        return self.peers_dir / "results.json"
+
+    @property
     def expert_features(self) -> Path:
         return self.root / "expert_features.json"
 

@@ -100,6 +100,18 @@ class TransferResults:
 
 
 @dataclass(frozen=True)
+class PeerResults:
+    """``peers/results.json``: GAIL and AIRL (imitation) at each budget, scored like every policy."""
+
+    SCHEMA = 1
+
+    budgets: list[int]
+    demo_episodes: int
+    #: one entry per method and budget: its scores, ``method``, ``budget``, ``train_env_steps``, ``wall_s``
+    agents: tuple[Scores, ...]
+
+
+@dataclass(frozen=True)
 class ExpertMetrics:
     """``expert/metrics.json``: how the expert was made and how it scores on the evaluation seeds."""
 

@@ -1,13 +1,18 @@
-"""The report's "Baselines and transfer" section: behaviour cloning, each method's mixture, and the agents
-each recovered reward trained from scratch, side by side, in every env and on seen and unseen goals, with
-the agent the true reward trained the same way as the yardstick."""
+"""The report's "Baselines and transfer" section: behaviour cloning, each method's mixture, GAIL and AIRL
+(imitation, after `irl peers`) and the agents each recovered reward trained from scratch, side by side, in
+every env and on seen and unseen goals, with the agent the true reward trained the same way as the
+yardstick."""
 
 from typing import Any
 
 from irl.pipeline.rundir import TRUE_REWARD_AGENT
-from irl.pipeline.schemas import EvaluationRecord, TransferResults
+from irl.pipeline.schemas import EvaluationRecord, PeerResults, TransferResults
 
 BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this env takes 7 joint-angle steps"
+
+
+#: How the report names imitation's adversarial learners.
+PEER_LABELS = {"gail": "GAIL (imitation)", "airl": "AIRL (imitation)"}
 
 
 def _agent_label(method: str) -> str:
@@ -54,10 +59,19 @@ def baseline_columns(style: bool) -> tuple[str, ...]:
     )
 
 
+def _peer_cost(agent: dict[str, Any]) -> str:
+    return f"{agent['train_env_steps']} env steps ({agent['train_wall_s']:.0f} s)"
+
+
 def baseline_rows(
-    evaluation: EvaluationRecord, transfer: TransferResults | None, methods: list[str], env_id: str
+    evaluation: EvaluationRecord,
+    transfer: TransferResults | None,
+    methods: list[str],
+    env_id: str,
+    peers: PeerResults | None = None,
 ) -> list[list[str]]:
-    """Expert, BC, task-only agent, each mixture (the run's env), then each transferred agent."""
+    """Expert, BC, task-only agent, each mixture, GAIL and AIRL at each budget (the run's env), then each
+    transferred agent."""
     style = evaluation.style_run
     policies = evaluation.policies
     names = ["expert", "bc", "task-only", *(f"{m}/mixture" for m in methods)]
@@ -65,6 +79,8 @@ def baseline_rows(
     for name in names:
         if name in policies:
             rows += _goal_rows(name, env_id, policies[name], _cost(policies[name]), style)
+    for agent in peers.agents if peers is not None else ():
+        rows += _goal_rows(PEER_LABELS[agent["method"]], env_id, agent, _peer_cost(agent), style)
     if transfer is None:
         return rows
     for env in transfer.envs:
@@ -80,7 +96,11 @@ def baseline_rows(
 
 
 def baseline_finding(
-    evaluation: EvaluationRecord, transfer: TransferResults | None, methods: list[str], env_id: str
+    evaluation: EvaluationRecord,
+    transfer: TransferResults | None,
+    methods: list[str],
+    env_id: str,
+    peers: PeerResults | None = None,
 ) -> str | None:
     """One sentence with the numbers: BC against the mixtures, and what the recovered rewards trained."""
     policies = evaluation.policies
@@ -101,6 +121,11 @@ def baseline_finding(
     text = f"{measure} in {env_id}: behaviour cloning {rate(policies['bc'])}, the IRL mixtures {mixtures}"
     if "unseen" in policies["bc"].get("goals", {}):
         text += f"; on unseen goals BC {rate(policies['bc']['goals']['unseen'])}"
+    if peers is not None and peers.agents:
+        text += "; adversarial imitation on the same demonstrations: " + ", ".join(
+            f"{PEER_LABELS[a['method']]} {rate(a)} after {a['train_env_steps']} env steps"
+            for a in peers.agents
+        )
     if transfer is not None:
 
         def agents(true_reward: bool) -> str:

@@ -6,7 +6,7 @@ from common.files import write_text
 from features.maps import REACH_THRESHOLD
 from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
-from irl.pipeline.records import load_evaluation, load_transfer_results
+from irl.pipeline.records import load_evaluation, load_peer_results, load_transfer_results
 from irl.pipeline.schemas import HistoryRecord
 from irl.pipeline.wiring import feature_map_of, true_weights
 from irl.report.baselines import baseline_columns, baseline_finding, baseline_rows
@@ -68,12 +68,12 @@ def run_report(job: StageJob) -> None:
     rows = table_rows(evaluation)
     summary = summary_lines(histories)
     finding = style_finding(evaluation, methods)
-    transfer = load_transfer_results(paths)
+    transfer, peers = load_transfer_results(paths), load_peer_results(paths)
     style_run = evaluation.style_run
     baselines = (
         baseline_columns(style_run),
-        baseline_rows(evaluation, transfer, methods, config.run.env_id),
-        baseline_finding(evaluation, transfer, methods, config.run.env_id),
+        baseline_rows(evaluation, transfer, methods, config.run.env_id, peers),
+        baseline_finding(evaluation, transfer, methods, config.run.env_id, peers),
     )
     config_text = paths.config.read_text(encoding="utf-8")
     libraries = versions()

@@ -1,0 +1,155 @@
+"""`irl peers`: GAIL and AIRL from imitation (an optional extra) on the run's demonstrations.
+
+The tests marked ``peers`` need the extra (``make test-peers`` installs it and runs them); the others
+run in the default install.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from experts.adversarial import ROUND_STEPS, GoalInputs
+from experts.bc import policy_inputs
+from experts.envs import make_env
+from experts.policies import Generator
+from experts.seeding import Stream
+from irl.cli import main
+from irl.config import PEER_ROUND_STEPS
+from tests.conftest import ROOT
+
+FAST_RUN = "[expert]\nalgo = 'scripted'\neval_episodes = 4\n[demos]\nepisodes = 4\n[evaluate]\nepisodes = 4\n"
+
+
+def _one_line_error(err):
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_the_config_knows_the_generators_round():
+    assert PEER_ROUND_STEPS == ROUND_STEPS
+
+
+@pytest.mark.parametrize(
+    "budgets", ["[]", "[1000]", "[4096, 2048]", "[4096, 4096]", "[2048.5]", "['many']"], ids=str
+)
+def test_bad_budgets_are_one_line_exit_2(capsys, tmp_path, write_config, budgets):
+    config = write_config(f"[peers]\nbudgets = {budgets}\n")
+    code = main(["peers", "--config", str(config), "--run-dir", str(tmp_path / "run")])
+    assert code == 2 and "peers.budgets" in _one_line_error(capsys.readouterr().err)
+
+
+def test_unknown_peer_method_is_one_line_exit_2(capsys, tmp_path, write_config):
+    config = write_config("[peers]\nmethods = ['gail', 'sqil']\n")
+    code = main(["peers", "--config", str(config), "--run-dir", str(tmp_path / "run")])
+    assert code == 2 and "peers.methods" in _one_line_error(capsys.readouterr().err)
+
+
+def test_peers_before_demos_is_one_line_exit_2(capsys, tmp_path, write_config):
+    run = tmp_path / "run"
+    code = main(["peers", "--config", str(write_config(FAST_RUN)), "--run-dir", str(run)])
+    assert code == 2 and "first" in _one_line_error(capsys.readouterr().err)
+    assert not (run / "peers").exists()
+
+
+def test_peers_without_the_extra_is_one_line_exit_2(tmp_path, write_config):
+    """imitation hidden (a package of that name that fails to import comes first on the path): the
+    command names the install target and writes nothing."""
+    run, config = tmp_path / "run", write_config(FAST_RUN)
+    hidden = tmp_path / "hidden" / "imitation"
+    hidden.mkdir(parents=True)
+    (hidden / "__init__.py").write_text("raise ImportError('No module named imitation')\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path / "hidden"), str(ROOT)])}
+    cmd = [sys.executable, "-m", "irl.cli"]
+    assert subprocess.run([*cmd, "expert", "--config", config, "--run-dir", run], env=env).returncode == 0
+    for stage in ("demos", "features"):
+        assert subprocess.run([*cmd, stage, "--run-dir", run], env=env).returncode == 0
+    done = subprocess.run([*cmd, "peers", "--run-dir", run], env=env, capture_output=True, text=True)
+    assert done.returncode == 2
+    assert "make install-peers" in _one_line_error(done.stderr)
+    assert not (run / "peers").exists() and not (run / "stamps" / "peers.json").exists()
+
+
+def test_goal_inputs_flatten_state_then_goal():
+    env = GoalInputs(make_env("PandaReach-v3", horizon=5, stream=Stream.EVALUATION, seed=0))
+    flat, _ = env.reset(seed=3)
+    raw, _ = env.unwrapped.reset(seed=3)  # the same reset, unflattened
+    assert env.observation_space.shape == flat.shape == (9,)
+    assert env.observation_space.contains(flat)
+    np.testing.assert_array_equal(flat, policy_inputs(raw))
+    np.testing.assert_array_equal(flat[-3:], raw["desired_goal"])
+
+
+def test_a_saved_generator_plays_as_ppo_predicts(tmp_path):
+    """The rollout workers' copy of a PPO generator acts on the flattened observation exactly as SB3's
+    predict does."""
+    from stable_baselines3 import PPO
+
+    env = GoalInputs(make_env("PandaReach-v3", horizon=5, stream=Stream.EVALUATION, seed=0))
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, seed=0)
+    model.save(tmp_path / "generator.zip")
+    policy = Generator(tmp_path / "generator.zip").build(0)
+    obs, _ = env.unwrapped.reset(seed=1)
+    batch = {key: np.asarray(value)[None] for key, value in obs.items()}
+    expected, _ = model.predict(policy_inputs(obs), deterministic=True)
+    np.testing.assert_allclose(policy(batch)[0], np.clip(expected, -1, 1), atol=1e-6)
+
+
+def test_a_missing_generator_is_a_one_line_error(tmp_path):
+    from common.errors import UserError
+
+    with pytest.raises(UserError, match="does not exist"):
+        Generator(tmp_path / "none.zip").build(0)
+
+
+@pytest.mark.peers
+def test_demonstrations_become_imitation_trajectories(tmp_path):
+    from experts.adversarial import demonstration_trajectories
+    from experts.demos import load_demos
+
+    run = tmp_path / "run"
+    config = tmp_path / "cfg.toml"
+    config.write_text(FAST_RUN)
+    assert main(["expert", "--config", str(config), "--run-dir", str(run)]) == 0
+    assert main(["demos", "--run-dir", str(run)]) == 0
+    demos = load_demos(run / "demos.npz", env_id="PandaReach-v3", horizon=50)
+    trajectories = demonstration_trajectories(demos)
+    assert len(trajectories) == 4
+    for e, trajectory in enumerate(trajectories):
+        assert trajectory.obs.shape == (51, 9) and trajectory.acts.shape == (50, 3) and trajectory.terminal
+        np.testing.assert_array_equal(trajectory.obs[:, -3:], demos.desired_goal[e])
+        np.testing.assert_array_equal(trajectory.acts, demos.action[e])
+
+
+@pytest.mark.peers
+@pytest.mark.slow
+def test_peers_on_the_smoke_run(capsys, tmp_path, smoke_config):
+    """GAIL and AIRL at two tiny budgets: kept and scored at each, reused when up to date, and shown in
+    the report's baselines table."""
+    run = tmp_path / "run"
+    assert main(["pipeline", "--config", str(smoke_config), "--run-dir", str(run)]) == 0
+    budgets = f"peers.budgets=[{ROUND_STEPS}, {2 * ROUND_STEPS}]"
+    assert main(["peers", "--run-dir", str(run), "--set", budgets]) == 0
+    results = json.loads((run / "peers" / "results.json").read_text())
+    agents = results["agents"]
+    assert [(a["method"], a["budget"]) for a in agents] == [
+        (m, b) for m in ("gail", "airl") for b in (ROUND_STEPS, 2 * ROUND_STEPS)
+    ]
+    for agent in agents:
+        assert agent["train_env_steps"] == agent["budget"]
+        assert 0.0 <= agent["success_rate"] <= 1.0 and agent["mu_distance"] >= 0.0
+        folder = run / "peers" / agent["method"] / f"budget_{agent['budget']}"
+        assert (folder / "generator.zip").is_file()
+        assert (folder / "airl_reward.pt").is_file() == (agent["method"] == "airl")
+    capsys.readouterr()
+    assert main(["peers", "--run-dir", str(run)]) == 0
+    assert "peers: up to date" in capsys.readouterr().err
+    assert main(["report", "--run-dir", str(run)]) == 0
+    report = (run / "report" / "report.md").read_text()
+    assert report.count("| GAIL (imitation) |") == 2 and report.count("| AIRL (imitation) |") == 2
+    assert "adversarial imitation on the same demonstrations" in report
