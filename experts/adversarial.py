@@ -61,12 +61,14 @@ class GoalInputs(gym.ObservationWrapper):
 @dataclass(frozen=True)
 class PeerSettings:
     """One adversarial learner: ``method`` ("gail" or "airl"), the env-step ``budgets`` at which its
-    generator is kept (increasing; the last is its whole training), and the generator's discount."""
+    generator is kept (increasing; the last is its whole training), the generator's discount and its
+    algorithm (``"ppo"`` as in imitation's benchmark, or the off-policy ``"sac"``)."""
 
     method: str
     budgets: tuple[int, ...]
     gamma: float
     seed: int
+    generator: str = "ppo"
 
 
 #: The generator and discriminator settings of imitation's documented GAIL and AIRL examples (PPO with
@@ -85,6 +87,16 @@ _PPO: dict[str, dict[str, Any]] = {
         "clip_range": 0.1,
         "vf_coef": 0.1,
     },
+}
+#: The off-policy alternative: SAC with the replay settings of this project's TD3 learners (lr 1e-3, batch
+#: 256, tau 0.05, [64, 64]). Its buffer keeps the discriminator's reward of the round it was collected in.
+_SAC: dict[str, Any] = {
+    "learning_rate": 1e-3,
+    "batch_size": 256,
+    "tau": 0.05,
+    "learning_starts": 1000,
+    "buffer_size": 1_000_000,
+    "policy_kwargs": {"net_arch": [64, 64]},
 }
 _DISCRIMINATOR: dict[str, dict[str, Any]] = {
     "gail": {"demo_batch_size": 1024, "n_disc_updates_per_round": 8},
@@ -128,7 +140,7 @@ def train_peer(
     from imitation.util import logger as imitation_logger
     from imitation.util import networks
     from imitation.util.networks import RunningNorm
-    from stable_baselines3 import PPO
+    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     method = settings.method
@@ -145,15 +157,11 @@ def train_peer(
 
     venv = DummyVecEnv([env_maker(i) for i in range(N_ENVS)])
     try:
-        generator = PPO(
-            "MlpPolicy",
-            venv,
-            n_steps=N_STEPS,
-            gamma=settings.gamma,
-            seed=settings.seed,
-            verbose=0,
-            **_PPO[method],
-        )
+        common: dict[str, Any] = {"gamma": settings.gamma, "seed": settings.seed, "verbose": 0}
+        if settings.generator == "sac":
+            generator: Any = SAC("MlpPolicy", venv, **common, **_SAC)
+        else:
+            generator = PPO("MlpPolicy", venv, n_steps=N_STEPS, **common, **_PPO[method])
         net_class = BasicRewardNet if method == "gail" else BasicShapedRewardNet
         reward_net = net_class(venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm)
         transitions = len(demos) * demos.horizon
@@ -166,6 +174,7 @@ def train_peer(
                 venv=venv,
                 gen_algo=generator,
                 reward_net=reward_net,
+                gen_train_timesteps=ROUND_STEPS,
                 gen_replay_buffer_capacity=ROUND_STEPS,
                 log_dir=scratch,
                 custom_logger=imitation_logger.configure(Path(scratch), format_strs=[]),

@@ -140,20 +140,23 @@ class SB3Policy:
 
 class FlatInputSB3Policy(SB3Policy):
     """A saved SB3 model that reads :func:`experts.bc.policy_inputs` (state, then goal) as one vector:
-    GAIL's and AIRL's PPO generators (:mod:`experts.adversarial`)."""
+    GAIL's and AIRL's PPO or SAC generators (:mod:`experts.adversarial`)."""
 
     @classmethod
     def load(cls, path: Path, like: Any = None) -> "SB3Policy":
-        from stable_baselines3 import PPO
+        from stable_baselines3 import PPO, SAC
 
         if not path.is_file():
             raise UserError(f"model file {path} does not exist; run `irl peers` first")
-        try:
-            return cls(PPO.load(path, device="cpu"))
-        except Exception as exc:  # noqa: BLE001  (SB3 raises many types for a bad file)
-            raise UserError(
-                f"model file {path} cannot be loaded as PPO ({exc}); rerun `irl peers --force`"
-            ) from None
+        errors = []
+        for algo in (PPO, SAC):
+            try:
+                return cls(algo.load(path, device="cpu"))
+            except Exception as exc:  # noqa: BLE001  (SB3 raises many types for a wrong class or a bad file)
+                errors.append(exc)
+        raise UserError(
+            f"model file {path} cannot be loaded as PPO or SAC ({errors[0]}); rerun `irl peers --force`"
+        )
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         from experts.bc import policy_inputs
@@ -211,7 +214,7 @@ class Cloned:
 
 @dataclass(frozen=True)
 class Generator:
-    """A saved PPO generator of GAIL or AIRL, on flattened inputs."""
+    """A saved generator (PPO or SAC) of GAIL or AIRL, on flattened inputs."""
 
     path: Path
 

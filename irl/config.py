@@ -25,6 +25,7 @@ NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
 TRANSFER_REWARDS = ("mean", "largest-lambda", "last")
 EVALUATED_APPRENTICES = ("mixtures", "all")
 PEER_METHODS = ("gail", "airl")  # the adversarial learners of experts.adversarial
+PEER_GENERATORS = ("ppo", "sac")
 PEER_ROUND_STEPS = 2048  # experts.adversarial.ROUND_STEPS: a budget below one round trains nothing
 
 
@@ -309,6 +310,9 @@ class PeersConfig:
         f"increasing integers, the first >= {PEER_ROUND_STEPS} (one round of the generator)",
         _budgets,
         "generator env steps at which each method's policy is kept and scored; the last: all its training",
+    )
+    generator: str = _choice(
+        "ppo", PEER_GENERATORS, "the generator's RL algorithm: PPO as in imitation's benchmark, or SAC"
     )
     seed: int = _spec(0, "an integer >= 0", lambda v: v >= 0, "root of the adversarial learners' own seeds")
 

@@ -1,6 +1,6 @@
 """The report's baselines and transfer section, from hand-written evaluation and transfer records."""
 
-from irl.pipeline.schemas import EvaluationRecord, TransferResults
+from irl.pipeline.schemas import EvaluationRecord, PeerResults, TransferResults
 from irl.report.baselines import BC_CANNOT_ACT, baseline_finding, baseline_rows
 
 
@@ -62,3 +62,30 @@ def test_the_finding_gives_success_and_violation_and_keeps_the_yardstick_apart()
     )
     assert "where BC cannot act at all" in recovered
     assert yardstick == "in PandaReach-v3 0.69 (0.64-0.69) / 0.01."
+
+
+PEERS = PeerResults(
+    budgets=[20480, 81920],
+    demo_episodes=100,
+    agents=tuple(
+        {**_entry(rate, 0.3), "method": m, "budget": b, "train_env_steps": b, "train_wall_s": b / 100}
+        for m, rate in (("gail", 0.2), ("airl", 0.1))
+        for b in (20480, 81920)
+    ),
+)
+
+
+def test_gail_and_airl_get_a_row_per_budget_in_the_run_env_and_a_clause_in_the_finding():
+    rows = baseline_rows(EVALUATION, None, ["max-margin"], "PandaReach-v3", PEERS)
+    assert [row[0] for row in rows[3:]] == ["GAIL (imitation)"] * 2 + ["AIRL (imitation)"] * 2
+    assert rows[3][1:] == [
+        "PandaReach-v3",
+        "all",
+        "0.200 (0.150-0.200)",
+        "0.300 (0.150-0.350)",
+        "20480 env steps (205 s)",
+    ]
+    text = baseline_finding(EVALUATION, None, ["max-margin"], "PandaReach-v3", PEERS)
+    clause = "adversarial imitation on the same demonstrations: GAIL (imitation) 0.20 (0.15-0.20) / 0.30"
+    assert f"{clause} after 20480 env steps, GAIL" in text
+    assert text.endswith("AIRL (imitation) 0.10 (0.05-0.10) / 0.30 after 81920 env steps.")

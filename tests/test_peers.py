@@ -85,13 +85,14 @@ def test_goal_inputs_flatten_state_then_goal():
     np.testing.assert_array_equal(flat[-3:], raw["desired_goal"])
 
 
-def test_a_saved_generator_plays_as_ppo_predicts(tmp_path):
-    """The rollout workers' copy of a PPO generator acts on the flattened observation exactly as SB3's
-    predict does."""
-    from stable_baselines3 import PPO
+@pytest.mark.parametrize("algo", ["PPO", "SAC"])
+def test_a_saved_generator_plays_as_sb3_predicts(tmp_path, algo):
+    """The rollout workers' copy of a PPO or SAC generator acts on the flattened observation exactly as
+    SB3's predict does."""
+    import stable_baselines3
 
     env = GoalInputs(make_env("PandaReach-v3", horizon=5, stream=Stream.EVALUATION, seed=0))
-    model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, seed=0)
+    model = getattr(stable_baselines3, algo)("MlpPolicy", env, seed=0)
     model.save(tmp_path / "generator.zip")
     policy = Generator(tmp_path / "generator.zip").build(0)
     obs, _ = env.unwrapped.reset(seed=1)

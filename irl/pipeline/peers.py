@@ -47,7 +47,7 @@ def _key(config: Config, paths: RunPaths, method: str) -> str:
         "method": method,
         "demos": file_digest(paths.demos),
         "config": {k: sections[k] for k in ("run", "style", "features", "evaluate")},
-        "peers": {k: sections["peers"][k] for k in ("budgets", "seed")},
+        "peers": {k: sections["peers"][k] for k in ("budgets", "generator", "seed")},
         "style": config.expert.style,
         "region": config.demos.goal_region,
     }
@@ -77,9 +77,8 @@ def _train_and_score(
             log(f"peers: {method}: finished earlier; reused")
             return list(done["agents"])
     budgets = tuple(config.peers.budgets)
-    settings = PeerSettings(
-        method, budgets, config.features.gamma, derived_seed(config.peers.seed, f"peers/{method}")
-    )
+    seed = derived_seed(config.peers.seed, f"peers/{method}")
+    settings = PeerSettings(method, budgets, config.features.gamma, seed, config.peers.generator)
     log(f"peers: {method}: training on {len(demos)} demonstrations to {budgets[-1]} env steps")
     with staged_folder(folder) as staging:
 
