@@ -115,8 +115,61 @@ def demonstration_trajectories(demos: Episodes) -> list[Any]:
     ]
 
 
-#: Called at each budget with (budget, the generator, the discriminator's reward network).
+#: Called at each budget with (budget, the generator, the discriminator's reward network or None).
 Keep = Callable[[int, Any, Any], None]
+#: A reward of (achieved goal, desired goal), as :class:`experts.envs.LearnedReward` takes it.
+RewardFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def _generator_envs(
+    settings: PeerSettings, env_id: str, horizon: int, goal_ok: GoalFilter | None, reward_fn: RewardFn | None
+) -> Any:
+    """:data:`N_ENVS` flattened envs, each reseeded from its own seed (none of them the evaluation's)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    def env_maker(index: int) -> Callable[[], gym.Env]:
+        seed = derived_seed(settings.seed, f"peers/{settings.method}/env", index)
+        return lambda: GoalInputs(
+            make_env(
+                env_id,
+                horizon=horizon,
+                stream=Stream.PEERS_TRAIN,
+                seed=seed,
+                reward_fn=reward_fn,
+                goal_ok=goal_ok,
+            )
+        )
+
+    return DummyVecEnv([env_maker(i) for i in range(N_ENVS)])
+
+
+def _generator(settings: PeerSettings, venv: Any, ppo: dict[str, Any]) -> Any:
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    torch.set_num_threads(1)  # as every learner here: one thread is fastest for these small networks
+    torch.manual_seed(settings.seed)
+    common: dict[str, Any] = {"gamma": settings.gamma, "seed": settings.seed, "verbose": 0}
+    if settings.generator == "sac":
+        return SAC("MlpPolicy", venv, **common, **_SAC)
+    return PPO("MlpPolicy", venv, n_steps=N_STEPS, **common, **ppo)
+
+
+def _rounds_to_budgets(
+    settings: PeerSettings, train_round: Callable[[], None], keep: Callable[[int], None]
+) -> list[dict[str, Any]]:
+    """Rounds of :data:`ROUND_STEPS` env steps; each budget is kept after the last round that fits in it
+    (so its env steps are at most the budget), with the env steps and seconds taken so far."""
+    records, steps, start = [], 0, time.perf_counter()
+    for budget in settings.budgets:
+        while steps + ROUND_STEPS <= budget:
+            train_round()
+            steps += ROUND_STEPS
+        keep(budget)
+        records.append(
+            {"budget": budget, "env_steps": steps, "wall_s": round(time.perf_counter() - start, 3)}
+        )
+    return records
 
 
 def train_peer(
@@ -128,45 +181,25 @@ def train_peer(
     goal_ok: GoalFilter | None = None,
 ) -> list[dict[str, Any]]:
     """Train GAIL or AIRL on ``demos``; at each budget call ``keep`` and record its env steps and seconds.
-
-    A round is :data:`ROUND_STEPS` generator steps, then the discriminator's updates; a budget is kept
-    after the last round that fits in it (so each one's env steps are at most its budget).
-    """
+    A round is :data:`ROUND_STEPS` generator steps, then the discriminator's updates."""
     require_imitation()
-    import torch
     from imitation.algorithms.adversarial.airl import AIRL
     from imitation.algorithms.adversarial.gail import GAIL
     from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
     from imitation.util import logger as imitation_logger
     from imitation.util import networks
     from imitation.util.networks import RunningNorm
-    from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
     method = settings.method
-    if method not in _PPO:
-        raise UserError(f"unknown adversarial method {method!r}; use one of {', '.join(_PPO)}")
-    torch.set_num_threads(1)  # as every learner here: one thread is fastest for these small networks
-    torch.manual_seed(settings.seed)
-
-    def env_maker(index: int) -> Callable[[], gym.Env]:
-        seed = derived_seed(settings.seed, f"peers/{method}/env", index)
-        return lambda: GoalInputs(
-            make_env(env_id, horizon=horizon, stream=Stream.PEERS_TRAIN, seed=seed, goal_ok=goal_ok)
-        )
-
-    venv = DummyVecEnv([env_maker(i) for i in range(N_ENVS)])
+    if method not in _DISCRIMINATOR:
+        raise UserError(f"unknown adversarial method {method!r}; use one of {', '.join(_DISCRIMINATOR)}")
+    venv = _generator_envs(settings, env_id, horizon, goal_ok, None)
     try:
-        common: dict[str, Any] = {"gamma": settings.gamma, "seed": settings.seed, "verbose": 0}
-        if settings.generator == "sac":
-            generator: Any = SAC("MlpPolicy", venv, **common, **_SAC)
-        else:
-            generator = PPO("MlpPolicy", venv, n_steps=N_STEPS, **common, **_PPO[method])
+        generator = _generator(settings, venv, _PPO[method])
         net_class = BasicRewardNet if method == "gail" else BasicShapedRewardNet
         reward_net = net_class(venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm)
-        transitions = len(demos) * demos.horizon
         disc = dict(_DISCRIMINATOR[method])
-        disc["demo_batch_size"] = min(disc["demo_batch_size"], transitions)
+        disc["demo_batch_size"] = min(disc["demo_batch_size"], len(demos) * demos.horizon)
         trainer_class = GAIL if method == "gail" else AIRL
         with tempfile.TemporaryDirectory(prefix="irl-peers-") as scratch:
             trainer = trainer_class(
@@ -180,19 +213,38 @@ def train_peer(
                 custom_logger=imitation_logger.configure(Path(scratch), format_strs=[]),
                 **disc,
             )
-            records, steps, start = [], 0, time.perf_counter()
-            for budget in settings.budgets:
-                while steps + ROUND_STEPS <= budget:
-                    # AdversarialTrainer.train's round, without its progress bar
-                    trainer.train_gen(ROUND_STEPS)
-                    for _ in range(trainer.n_disc_updates_per_round):
-                        with networks.training(trainer.reward_train):
-                            trainer.train_disc()
-                    steps += ROUND_STEPS
-                keep(budget, generator, reward_net)
-                records.append(
-                    {"budget": budget, "env_steps": steps, "wall_s": round(time.perf_counter() - start, 3)}
-                )
+
+            def train_round() -> None:  # AdversarialTrainer.train's round, without its progress bar
+                trainer.train_gen(ROUND_STEPS)
+                for _ in range(trainer.n_disc_updates_per_round):
+                    with networks.training(trainer.reward_train):
+                        trainer.train_disc()
+
+            return _rounds_to_budgets(
+                settings, train_round, lambda budget: keep(budget, generator, reward_net)
+            )
     finally:
         venv.close()
-    return records
+
+
+def train_yardstick(
+    settings: PeerSettings,
+    reward_fn: RewardFn,
+    env_id: str,
+    horizon: int,
+    keep: Keep,
+    goal_ok: GoalFilter | None = None,
+) -> list[dict[str, Any]]:
+    """GAIL's generator, the same learner on the same inputs and budgets, trained on ``reward_fn`` (the
+    true reward) instead of a discriminator's: where it fails too, the learner or its budget is the
+    limit, not the adversarial reward. Needs only SB3."""
+    venv = _generator_envs(settings, env_id, horizon, goal_ok, reward_fn)
+    try:
+        generator = _generator(settings, venv, _PPO["gail"])
+
+        def train_round() -> None:
+            generator.learn(ROUND_STEPS, reset_num_timesteps=False)
+
+        return _rounds_to_budgets(settings, train_round, lambda budget: keep(budget, generator, None))
+    finally:
+        venv.close()

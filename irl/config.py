@@ -301,9 +301,15 @@ class PeersConfig:
 
     methods: list[str] = _spec(
         list(PEER_METHODS),
-        "a non-empty list of " + ", ".join(PEER_METHODS),
-        lambda v: bool(v) and all(m in PEER_METHODS for m in v) and len(set(v)) == len(v),
-        "adversarial imitation methods `irl peers` trains",
+        "a list of " + ", ".join(PEER_METHODS),
+        lambda v: all(m in PEER_METHODS for m in v) and len(set(v)) == len(v),
+        "adversarial imitation methods `irl peers` trains (empty: the yardstick only)",
+    )
+    yardstick: bool = _spec(
+        True,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "also train the generator's learner on the true reward, the same budgets (needs no imitation)",
     )
     budgets: list[int] = _spec(
         [20480, 81920],
@@ -445,6 +451,10 @@ def config_from_dict(raw: dict[str, Any], source: str) -> Config:
     config = Config(**built)
     _check_style(config, source)
     _check_goals(config, source)
+    if not config.peers.methods and not config.peers.yardstick:
+        raise UserError(
+            f"{source}: peers.methods is empty and peers.yardstick false: `irl peers` has nothing to train"
+        )
     return config
 
 

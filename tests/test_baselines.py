@@ -67,9 +67,10 @@ def test_the_finding_gives_success_and_violation_and_keeps_the_yardstick_apart()
 PEERS = PeerResults(
     budgets=[20480, 81920],
     demo_episodes=100,
+    generator="ppo",
     agents=tuple(
         {**_entry(rate, 0.3), "method": m, "budget": b, "train_env_steps": b, "train_wall_s": b / 100}
-        for m, rate in (("gail", 0.2), ("airl", 0.1))
+        for m, rate in (("gail", 0.2), ("airl", 0.1), ("true-reward", 0.5))
         for b in (20480, 81920)
     ),
 )
@@ -77,7 +78,10 @@ PEERS = PeerResults(
 
 def test_gail_and_airl_get_a_row_per_budget_in_the_run_env_and_a_clause_in_the_finding():
     rows = baseline_rows(EVALUATION, None, ["max-margin"], "PandaReach-v3", PEERS)
-    assert [row[0] for row in rows[3:]] == ["GAIL (imitation)"] * 2 + ["AIRL (imitation)"] * 2
+    yardstick = "true reward -> PPO (peers' yardstick)"
+    assert [row[0] for row in rows[3:]] == ["GAIL (imitation)"] * 2 + ["AIRL (imitation)"] * 2 + [
+        yardstick
+    ] * 2
     assert rows[3][1:] == [
         "PandaReach-v3",
         "all",
@@ -88,4 +92,7 @@ def test_gail_and_airl_get_a_row_per_budget_in_the_run_env_and_a_clause_in_the_f
     text = baseline_finding(EVALUATION, None, ["max-margin"], "PandaReach-v3", PEERS)
     clause = "adversarial imitation on the same demonstrations: GAIL (imitation) 0.20 (0.15-0.20) / 0.30"
     assert f"{clause} after 20480 env steps, GAIL" in text
-    assert text.endswith("AIRL (imitation) 0.10 (0.05-0.10) / 0.30 after 81920 env steps.")
+    assert (
+        "AIRL (imitation) 0.10 (0.05-0.10) / 0.30 after 81920 env steps; PPO, their generator, on the" in text
+    )
+    assert text.endswith(f"{yardstick} 0.50 (0.45-0.50) / 0.30 after 81920 env steps.")

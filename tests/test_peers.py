@@ -31,6 +31,14 @@ def _one_line_error(err):
     return lines[0]
 
 
+def _hide_imitation(tmp_path):
+    """A folder that, first on the path, makes `import imitation` fail as if it were not installed."""
+    hidden = tmp_path / "hidden"
+    (hidden / "imitation").mkdir(parents=True)
+    (hidden / "imitation" / "__init__.py").write_text("raise ImportError('No module named imitation')\n")
+    return hidden
+
+
 def test_the_config_knows_the_generators_round():
     assert PEER_ROUND_STEPS == ROUND_STEPS
 
@@ -61,10 +69,7 @@ def test_peers_without_the_extra_is_one_line_exit_2(tmp_path, write_config):
     """imitation hidden (a package of that name that fails to import comes first on the path): the
     command names the install target and writes nothing."""
     run, config = tmp_path / "run", write_config(FAST_RUN)
-    hidden = tmp_path / "hidden" / "imitation"
-    hidden.mkdir(parents=True)
-    (hidden / "__init__.py").write_text("raise ImportError('No module named imitation')\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path / "hidden"), str(ROOT)])}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(_hide_imitation(tmp_path)), str(ROOT)])}
     cmd = [sys.executable, "-m", "irl.cli"]
     assert subprocess.run([*cmd, "expert", "--config", config, "--run-dir", run], env=env).returncode == 0
     for stage in ("demos", "features"):
@@ -73,6 +78,28 @@ def test_peers_without_the_extra_is_one_line_exit_2(tmp_path, write_config):
     assert done.returncode == 2
     assert "make install-peers" in _one_line_error(done.stderr)
     assert not (run / "peers").exists() and not (run / "stamps" / "peers.json").exists()
+
+
+@pytest.mark.slow
+def test_the_yardstick_alone_needs_no_imitation(tmp_path, write_config):
+    """With no adversarial method, `irl peers` trains only the generator's learner on the true reward,
+    with imitation hidden."""
+    run = tmp_path / "run"
+    config = write_config(FAST_RUN + f"[peers]\nmethods = []\nbudgets = [{ROUND_STEPS}]\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(_hide_imitation(tmp_path)), str(ROOT)])}
+    cmd = [sys.executable, "-m", "irl.cli"]
+    assert subprocess.run([*cmd, "expert", "--config", config, "--run-dir", run], env=env).returncode == 0
+    for stage in ("demos", "features", "peers"):
+        assert subprocess.run([*cmd, stage, "--run-dir", run], env=env).returncode == 0
+    agents = json.loads((run / "peers" / "results.json").read_text())["agents"]
+    assert [(a["method"], a["train_env_steps"]) for a in agents] == [("true-reward", ROUND_STEPS)]
+    assert (run / "peers" / "true-reward" / f"budget_{ROUND_STEPS}" / "generator.zip").is_file()
+
+
+def test_nothing_to_train_is_one_line_exit_2(capsys, tmp_path, write_config):
+    config = write_config("[peers]\nmethods = []\nyardstick = false\n")
+    code = main(["peers", "--config", str(config), "--run-dir", str(tmp_path / "run")])
+    assert code == 2 and "nothing to train" in _one_line_error(capsys.readouterr().err)
 
 
 def test_goal_inputs_flatten_state_then_goal():
@@ -139,7 +166,7 @@ def test_peers_on_the_smoke_run(capsys, tmp_path, smoke_config):
     results = json.loads((run / "peers" / "results.json").read_text())
     agents = results["agents"]
     assert [(a["method"], a["budget"]) for a in agents] == [
-        (m, b) for m in ("gail", "airl") for b in (ROUND_STEPS, 2 * ROUND_STEPS)
+        (m, b) for m in ("gail", "airl", "true-reward") for b in (ROUND_STEPS, 2 * ROUND_STEPS)
     ]
     for agent in agents:
         assert agent["train_env_steps"] == agent["budget"]
@@ -153,4 +180,5 @@ def test_peers_on_the_smoke_run(capsys, tmp_path, smoke_config):
     assert main(["report", "--run-dir", str(run)]) == 0
     report = (run / "report" / "report.md").read_text()
     assert report.count("| GAIL (imitation) |") == 2 and report.count("| AIRL (imitation) |") == 2
+    assert report.count("| true reward -> PPO (peers' yardstick) |") == 2
     assert "adversarial imitation on the same demonstrations" in report

@@ -4,7 +4,9 @@ Outside the pipeline (minutes of training, and an optional extra: ``make install
 ``[peers] methods`` trains once, up to the last of ``[peers] budgets``; its PPO generator is kept at
 every budget and scored on the evaluation seeds, as every policy is in ``evaluate``: success, return,
 style violation, ||mu - mu_E||, with the env steps and seconds it had taken. The generators train on the
-demonstrations' goals, as the apprentices do.
+demonstrations' goals, as the apprentices do. With ``[peers] yardstick`` the same generator learner is
+trained once more, on the true reward (``true-reward``, as ``irl transfer``'s yardstick): what an
+adversarial reward is worth is read against it.
 
 AIRL's reward network is kept beside each of its generators (``airl_reward.pt``, imitation's
 ``BasicShapedRewardNet``, whose ``base`` is the reward AIRL recovers). It reads the flattened observation
@@ -21,20 +23,21 @@ import numpy as np
 
 from common.files import content_key, file_digest, read_json, staged_folder, write_json
 from common.records import write_record
-from experts.adversarial import PeerSettings, require_imitation, train_peer
+from experts.adversarial import PeerSettings, require_imitation, train_peer, train_yardstick
 from experts.demos import load_demos
 from experts.episodes import Episodes
 from experts.policies import Generator
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, derived_seed, episode_seeds
+from features import LinearReward
 from irl.config import Config
 from irl.pipeline.evaluate import policy_scores
 from irl.pipeline.freshness import Log
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import load_expert_features
-from irl.pipeline.rundir import RunPaths
+from irl.pipeline.rundir import TRUE_REWARD_AGENT, RunPaths
 from irl.pipeline.schemas import PeerResults
-from irl.pipeline.wiring import rollout_runner
+from irl.pipeline.wiring import feature_map_of, rollout_runner, true_weights
 
 GENERATOR = "generator.zip"
 AIRL_REWARD = "airl_reward.pt"
@@ -45,7 +48,7 @@ def _key(config: Config, paths: RunPaths, method: str) -> str:
     sections = config.to_dict()
     record = {
         "method": method,
-        "demos": file_digest(paths.demos),
+        "demos": None if method == TRUE_REWARD_AGENT else file_digest(paths.demos),
         "config": {k: sections[k] for k in ("run", "style", "features", "evaluate")},
         "peers": {k: sections["peers"][k] for k in ("budgets", "generator", "seed")},
         "style": config.expert.style,
@@ -67,7 +70,8 @@ def _train_and_score(
     runner: RolloutRunner,
     log: Log,
 ) -> list[dict[str, Any]]:
-    """Train ``method`` to every budget and score each kept generator; its folder appears whole."""
+    """Train ``method`` (or the yardstick, :data:`TRUE_REWARD_AGENT`) to every budget and score each
+    kept generator; its folder appears whole."""
     import torch
 
     folder, key = paths.peer(method), _key(config, paths, method)
@@ -90,9 +94,12 @@ def _train_and_score(
                 torch.save(reward_net.state_dict(), kept / AIRL_REWARD)
 
         start = time.perf_counter()
-        trained = train_peer(
-            settings, demos, config.run.env_id, config.run.horizon, keep, config.demo_goal_filter()
-        )
+        run, goals = config.run, config.demo_goal_filter()
+        if method == TRUE_REWARD_AGENT:  # r* = w* . phi - c, unit-normalised as transfer's yardstick
+            reward = LinearReward.for_apprentice(feature_map_of(config), true_weights(config)[0])
+            trained = train_yardstick(settings, reward, run.env_id, run.horizon, keep, goals)
+        else:
+            trained = train_peer(settings, demos, run.env_id, run.horizon, keep, goals)
         seeds = episode_seeds(Stream.EVALUATION, config.run.seed, config.evaluate.episodes)
         agents = []
         for record in trained:
@@ -119,17 +126,25 @@ def _train_and_score(
 
 
 def run_peers(job: StageJob) -> None:
-    """GAIL and AIRL at every budget, scored on the evaluation seeds -> ``peers/results.json``."""
+    """GAIL, AIRL and their yardstick at every budget, scored on the evaluation seeds ->
+    ``peers/results.json``."""
     config, paths, log = job.config, job.paths, job.log
-    require_imitation()  # before anything is read or written: the extra is missing
+    if config.peers.methods:
+        require_imitation()  # before anything is read or written: the extra is missing
     demos = load_demos(paths.demos, env_id=config.run.env_id, horizon=config.run.horizon)
     mu_expert = np.asarray(load_expert_features(config, paths)["mu"])
     if job.force and paths.peers_dir.exists():
         shutil.rmtree(paths.peers_dir)
     agents: list[dict[str, Any]] = []
+    learners = [*config.peers.methods, *([TRUE_REWARD_AGENT] if config.peers.yardstick else [])]
     with rollout_runner(config) as runner:
-        for method in config.peers.methods:
+        for method in learners:
             agents += _train_and_score(config, paths, method, demos, mu_expert, runner, log)
-    results = PeerResults(budgets=list(config.peers.budgets), demo_episodes=len(demos), agents=tuple(agents))
+    results = PeerResults(
+        budgets=list(config.peers.budgets),
+        demo_episodes=len(demos),
+        generator=config.peers.generator,
+        agents=tuple(agents),
+    )
     write_record(paths.peers_results, results)
     log(f"peers: {len(agents)} generators scored -> {paths.peers_results}")

@@ -107,7 +107,9 @@ class PeerResults:
 
     budgets: list[int]
     demo_episodes: int
-    #: one entry per method and budget: its scores, ``method``, ``budget``, ``train_env_steps``, ``wall_s``
+    generator: str  # the generators' RL algorithm ([peers] generator)
+    #: one entry per method (the yardstick: ``true-reward``) and budget: its scores, ``method``,
+    #: ``budget``, ``train_env_steps``, ``train_wall_s``
     agents: tuple[Scores, ...]
 
 

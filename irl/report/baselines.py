@@ -59,6 +59,12 @@ def baseline_columns(style: bool) -> tuple[str, ...]:
     )
 
 
+def _peer_label(peers: PeerResults, agent: dict[str, Any]) -> str:
+    if agent["method"] == TRUE_REWARD_AGENT:
+        return f"true reward -> {peers.generator.upper()} (peers' yardstick)"
+    return PEER_LABELS[agent["method"]]
+
+
 def _peer_cost(agent: dict[str, Any]) -> str:
     return f"{agent['train_env_steps']} env steps ({agent['train_wall_s']:.0f} s)"
 
@@ -79,8 +85,9 @@ def baseline_rows(
     for name in names:
         if name in policies:
             rows += _goal_rows(name, env_id, policies[name], _cost(policies[name]), style)
-    for agent in peers.agents if peers is not None else ():
-        rows += _goal_rows(PEER_LABELS[agent["method"]], env_id, agent, _peer_cost(agent), style)
+    if peers is not None:
+        for agent in peers.agents:
+            rows += _goal_rows(_peer_label(peers, agent), env_id, agent, _peer_cost(agent), style)
     if transfer is None:
         return rows
     for env in transfer.envs:
@@ -122,10 +129,18 @@ def baseline_finding(
     if "unseen" in policies["bc"].get("goals", {}):
         text += f"; on unseen goals BC {rate(policies['bc']['goals']['unseen'])}"
     if peers is not None and peers.agents:
-        text += "; adversarial imitation on the same demonstrations: " + ", ".join(
-            f"{PEER_LABELS[a['method']]} {rate(a)} after {a['train_env_steps']} env steps"
-            for a in peers.agents
-        )
+
+        def trained(yardstick: bool) -> str:
+            return ", ".join(
+                f"{_peer_label(peers, a)} {rate(a)} after {a['train_env_steps']} env steps"
+                for a in peers.agents
+                if (a["method"] == TRUE_REWARD_AGENT) == yardstick
+            )
+
+        if any(a["method"] != TRUE_REWARD_AGENT for a in peers.agents):
+            text += "; adversarial imitation on the same demonstrations: " + trained(False)
+        if any(a["method"] == TRUE_REWARD_AGENT for a in peers.agents):
+            text += f"; {peers.generator.upper()}, their generator, on the true reward: " + trained(True)
     if transfer is not None:
 
         def agents(true_reward: bool) -> str:
