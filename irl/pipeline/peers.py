@@ -83,7 +83,8 @@ def _train_and_score(
     budgets = tuple(config.peers.budgets)
     seed = derived_seed(config.peers.seed, f"peers/{method}")
     settings = PeerSettings(method, budgets, config.features.gamma, seed, config.peers.generator)
-    log(f"peers: {method}: training on {len(demos)} demonstrations to {budgets[-1]} env steps")
+    source = "the true reward" if method == TRUE_REWARD_AGENT else f"{len(demos)} demonstrations"
+    log(f"peers: {method}: training on {source} to {budgets[-1]} env steps")
     with staged_folder(folder) as staging:
 
         def keep(budget: int, generator: Any, reward_net: Any) -> None:
