@@ -1,8 +1,8 @@
 """The dependency direction of the design, from numpy up to the command line.
 
-common, features (numpy) <- irl.maths (+ cvxpy, scipy) <- experts (+ SB3, torch, the simulator, minari;
-never irl) <- irl.pipeline, irl.bench, irl.cli <- irl.report (+ matplotlib, nowhere else); Ray only in
-irl.sweep.
+common, features (numpy) <- irl.maths (+ cvxpy, scipy) <- experts (+ SB3, torch, the simulator, minari,
+imitation; never irl) <- irl.pipeline, irl.bench, irl.cli <- irl.report (+ matplotlib, nowhere else);
+Ray only in irl.sweep.
 """
 
 import ast
@@ -69,6 +69,7 @@ def test_the_simulator_layer_never_imports_irl(path):
         "gymnasium",
         "tqdm",
         "minari",
+        "imitation",  # the optional peers extra, imported inside functions (experts/adversarial.py)
     }
     assert _outside(_imports(path), allowed | {"panda_gym", "pybullet"}) == set()
 
