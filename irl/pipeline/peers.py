@@ -1,12 +1,12 @@
 """The peers stage: GAIL and AIRL from imitation on the run's demonstrations, scored like every policy.
 
 Outside the pipeline (minutes of training, and an optional extra: ``make install-peers``). Each method of
-``[peers] methods`` trains once, up to the last of ``[peers] budgets``; its PPO generator is kept at
-every budget and scored on the evaluation seeds, as every policy is in ``evaluate``: success, return,
-style violation, ||mu - mu_E||, with the env steps and seconds it had taken. The generators train on the
-demonstrations' goals, as the apprentices do. With ``[peers] yardstick`` the same generator learner is
-trained once more, on the true reward (``true-reward``, as ``irl transfer``'s yardstick): what an
-adversarial reward is worth is read against it.
+``[peers] methods`` trains once, up to the last of ``[peers] budgets``; its generator (``[peers]
+generator``, PPO by default) is kept at every budget and scored on the evaluation seeds, as every policy
+is in ``evaluate``: success, return, style violation, ||mu - mu_E||, with the env steps and seconds it
+had taken. The generators train on the demonstrations' goals, as the apprentices do. With ``[peers]
+yardstick`` the same generator learner is trained once more, on the true reward (``true-reward``, as
+``irl transfer``'s yardstick): what an adversarial reward is worth is read against it.
 
 AIRL's reward network is kept beside each of its generators (``airl_reward.pt``, imitation's
 ``BasicShapedRewardNet``, whose ``base`` is the reward AIRL recovers). It reads the flattened observation
