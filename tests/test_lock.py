@@ -129,7 +129,7 @@ def test_two_pipelines_on_one_folder(tmp_path):
     assert "seed = 0" in (run / "config.toml").read_text()
     status = _irl("status", "--run-dir", run)
     states = dict(line.split(": ", 1) for line in status.stderr.strip().splitlines())
-    assert states.pop("transfer") == "missing"  # not part of the pipeline
+    assert states.pop("transfer") == states.pop("peers") == "missing"  # not part of the pipeline
     assert len(states) == 9 and set(states.values()) == {"up to date"}
 
 
