@@ -137,10 +137,13 @@ def baseline_finding(
                 if (a["method"] == TRUE_REWARD_AGENT) == yardstick
             )
 
-        if any(a["method"] != TRUE_REWARD_AGENT for a in peers.agents):
-            text += "; adversarial imitation on the same demonstrations: " + trained(False)
-        if any(a["method"] == TRUE_REWARD_AGENT for a in peers.agents):
-            text += f"; {peers.generator.upper()}, their generator, on the true reward: " + trained(True)
+        leads = {
+            False: "adversarial imitation on the same demonstrations",
+            True: f"{peers.generator.upper()}, their generator, on the true reward",
+        }
+        for yardstick, lead in leads.items():
+            if part := trained(yardstick):
+                text += f"; {lead}: {part}"
     if transfer is not None:
 
         def agents(true_reward: bool) -> str:
