@@ -200,8 +200,8 @@ BASELINES_NOTE = (
     "mean of the unit w's its apprentices were trained on, see [transfer] reward) trains a fresh TD3 + HER "
     "agent from scratch in each env of [transfer] envs (`make transfer`), and the true reward trains one "
     "more the same way: the yardstick, where a failure is the learner's, not a recovered reward's. GAIL "
-    "and AIRL (imitation 1.0.1, a PPO generator; `make peers`) learn from the same demonstrations, a row "
-    "per [peers] budget, their cost the generator's env steps and seconds. Rates "
+    "and AIRL (imitation 1.0.1, PPO generator by default; `make peers`) learn from the same "
+    "demonstrations, a row per [peers] budget, their cost the generator's env steps and seconds. Rates "
     "with Wilson 95% intervals; under a [demos] goal_region, goals inside it (seen in the demonstrations) "
     "and outside (unseen) apart."
 )
