@@ -5,6 +5,7 @@ import ctypes
 import os
 import sys
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -157,6 +158,123 @@ def restrict_goals(env: gym.Env, goal_ok: GoalFilter) -> None:
     task._sample_goal = sample_accepted
 
 
+#: The end-effector's orientation panda-gym's own controller asks for (pointing down), x, y, z, w.
+EE_DOWN = np.array([1.0, 0.0, 0.0, 0.0])
+#: Inverse-kinematics passes per placement (pybullet's solver starts from the current pose); and how far
+#: from the asked position a placement may end (metres) before the position counts as out of reach.
+IK_PASSES, IK_TOLERANCE = 8, 0.005
+#: Draws of a start position before a start filter is declared impossible to satisfy.
+MAX_START_DRAWS = 1000
+#: Mixed into each reset seed for the start's draw, so that it is independent of the goal's.
+_START_SALT = 0x5747
+
+
+@dataclass(frozen=True)
+class StartBox:
+    """Where the end-effector starts: uniform in the box [low, high] (metres), drawn per reset seed;
+    with ``start_ok``, redrawn until it accepts (a style's rule). Picklable for worker processes."""
+
+    low: tuple[float, float, float]
+    high: tuple[float, float, float]
+    start_ok: GoalFilter | None = None
+
+
+@dataclass(frozen=True)
+class EnvVariant:
+    """How an env departs from panda-gym's own: the defaults are panda-gym's."""
+
+    #: append the arm's 7 joint angles to the observation (joint control reads its own joints)
+    joint_angles: bool = False
+    #: None: panda-gym's one start pose; else a start drawn in this box each episode
+    starts: StartBox | None = None
+
+
+#: panda-gym's env as it is.
+PLAIN = EnvVariant()
+
+
+def place_end_effector(env: gym.Env, position: np.ndarray) -> float:
+    """Set the arm's joints (from the neutral pose, fingers closed) so that the end-effector is at
+    ``position``, pointing down as panda-gym's controller keeps it; return how far from it it ended."""
+    robot = env.unwrapped.robot  # type: ignore[attr-defined]
+    robot.set_joint_neutral()
+    for _ in range(IK_PASSES):
+        angles = robot.inverse_kinematics(link=robot.ee_link, position=position, orientation=EE_DOWN)
+        robot.set_joint_angles(np.concatenate([angles[:7], robot.neutral_joint_values[7:]]))
+    return float(np.linalg.norm(robot.get_ee_position() - position))
+
+
+def unreachable_corner(env_id: str, box: StartBox) -> str | None:
+    """Why the arm cannot start everywhere in ``box`` (a corner out of reach or under the table), or
+    None. Checked before any training."""
+    if any(lo > hi for lo, hi in zip(box.low, box.high, strict=True)):
+        return f"its low corner {list(box.low)} is not below its high corner {list(box.high)}"
+    if box.low[2] < 0:
+        return f"it reaches below the table top (z = {box.low[2]:g} < 0)"
+    env = make_base_env(env_id)
+    try:
+        env.reset(seed=0)
+        for corner in np.array(np.meshgrid(*zip(box.low, box.high, strict=True))).reshape(3, -1).T:
+            error = place_end_effector(env, corner)
+            if error > IK_TOLERANCE:
+                return f"the arm cannot reach {np.round(corner, 3).tolist()} (it stops {error:.3f} m away)"
+    finally:
+        env.close()
+    return None
+
+
+class RandomStart(gym.Wrapper):
+    """Starts each episode with the end-effector at a point of ``box``, drawn from the reset seed.
+
+    The task's goal is drawn first, as panda-gym does, and left alone; the arm is then placed by its
+    joints (no motion, no env step). The reward and success are the env's own.
+    """
+
+    def __init__(self, env: gym.Env, box: StartBox) -> None:
+        super().__init__(env)
+        self.box = box
+        self.start = np.zeros(3)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        self.env.reset(seed=seed, options=options)
+        base = self.env.unwrapped
+        entropy = base.np_random.integers(2**31) if seed is None else seed  # type: ignore[attr-defined]
+        rng = np.random.default_rng([int(entropy), _START_SALT])
+        for _ in range(MAX_START_DRAWS):
+            self.start = rng.uniform(self.box.low, self.box.high)
+            if self.box.start_ok is None or bool(self.box.start_ok(self.start)):
+                break
+        else:
+            raise UserError(f"no start out of {MAX_START_DRAWS} draws is allowed by the style; widen the box")
+        place_end_effector(base, self.start)
+        obs = base._get_obs()  # type: ignore[attr-defined]
+        task = base.task  # type: ignore[attr-defined]
+        return obs, {"is_success": task.is_success(obs["achieved_goal"], task.get_goal())}
+
+
+class JointAngles(gym.ObservationWrapper):
+    """Appends the arm's 7 joint angles (radians) to ``observation``; the goals are untouched, so the
+    feature map and HER read what they read without it."""
+
+    ARM_JOINTS = 7
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        spaces = dict(env.observation_space.spaces)  # type: ignore[attr-defined]
+        robot = spaces["observation"]
+        extra = np.full(self.ARM_JOINTS, np.pi * 2, dtype=robot.dtype)
+        spaces["observation"] = gym.spaces.Box(
+            np.concatenate([robot.low, -extra]), np.concatenate([robot.high, extra]), dtype=robot.dtype
+        )
+        self.observation_space = gym.spaces.Dict(spaces)
+
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        robot = self.env.unwrapped.robot  # type: ignore[attr-defined]
+        angles = np.array([robot.get_joint_angle(joint=i) for i in range(self.ARM_JOINTS)])
+        own = observation["observation"]
+        return {**observation, "observation": np.concatenate([own, angles.astype(own.dtype)])}
+
+
 def make_env(
     env_id: str,
     *,
@@ -165,13 +283,19 @@ def make_env(
     seed: int,
     reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     goal_ok: GoalFilter | None = None,
+    variant: EnvVariant = PLAIN,
 ) -> gym.Env:
     """A fixed-horizon, reseeding env; with ``reward_fn`` the learner sees only that reward; with
-    ``goal_ok`` only goals it accepts are drawn."""
+    ``goal_ok`` only goals it accepts are drawn; ``variant`` adds joint angles or drawn starts."""
     base = make_base_env(env_id)
     if goal_ok is not None:
         restrict_goals(base, goal_ok)
-    env: gym.Env = ReseedEachReset(FixedHorizon(base, horizon), stream, seed)
+    env: gym.Env = FixedHorizon(base, horizon)
+    if variant.starts is not None:
+        env = RandomStart(env, variant.starts)
+    if variant.joint_angles:
+        env = JointAngles(env)
+    env = ReseedEachReset(env, stream, seed)
     if reward_fn is not None:
         env = LearnedReward(env, reward_fn)
     return env

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from experts.envs import TRUE_REWARD, TRUE_SUCCESS, GoalFilter, count_env_steps, make_env
+from experts.envs import PLAIN, TRUE_REWARD, TRUE_SUCCESS, EnvVariant, GoalFilter, count_env_steps, make_env
 from experts.episodes import Episodes
 from experts.filming import Camera, film_episode
 from experts.policies import PolicySpec
@@ -21,10 +21,14 @@ from experts.seeding import Stream
 class _LockstepEnvs:
     """``n_envs`` envs of one process, stepped in lockstep with batched policy inference."""
 
-    def __init__(self, env_id: str, horizon: int, n_envs: int, goal_ok: GoalFilter | None) -> None:
+    def __init__(
+        self, env_id: str, horizon: int, n_envs: int, goal_ok: GoalFilter | None, variant: EnvVariant
+    ) -> None:
         self.horizon = horizon
         self.envs = [
-            make_env(env_id, horizon=horizon, stream=Stream.EVALUATION, seed=i, goal_ok=goal_ok)
+            make_env(
+                env_id, horizon=horizon, stream=Stream.EVALUATION, seed=i, goal_ok=goal_ok, variant=variant
+            )
             for i in range(n_envs)
         ]
 
@@ -65,13 +69,15 @@ class _LockstepEnvs:
 _WORKER: _LockstepEnvs | None = None
 
 
-def _start_worker(env_id: str, horizon: int, n_envs: int, goal_ok: GoalFilter | None) -> None:
+def _start_worker(
+    env_id: str, horizon: int, n_envs: int, goal_ok: GoalFilter | None, variant: EnvVariant
+) -> None:
     global _WORKER
     # A worker's results are written to its pipe as each chunk ends; at exit nothing is left to keep,
     # so skip the interpreter's teardown of torch and the simulator (about a second per stage).
     atexit.register(os._exit, 0)
     torch.set_num_threads(1)
-    _WORKER = _LockstepEnvs(env_id, horizon, n_envs, goal_ok)
+    _WORKER = _LockstepEnvs(env_id, horizon, n_envs, goal_ok, variant)
 
 
 def _worker_ready() -> None:
@@ -94,7 +100,8 @@ class RolloutRunner:
     Episodes are cut into chunks of ``n_envs``; each chunk runs in lockstep on ``n_envs`` envs with one
     batched policy call per step. With ``workers > 1`` the chunks are spread over that many processes,
     each with its own envs. Results depend only on the seeds and the policy, not on ``workers``.
-    With ``goal_ok`` (picklable) the envs draw only the goals it accepts. A ``shared`` runner serves
+    With ``goal_ok`` (picklable) the envs draw only the goals it accepts; ``variant`` is the envs' (joint
+    angles in the observation, drawn starts: see :class:`experts.envs.EnvVariant`). A ``shared`` runner serves
     several users in turn: leaving a ``with`` block keeps its workers, and its owner calls ``close``.
     """
 
@@ -106,9 +113,10 @@ class RolloutRunner:
         workers: int = 1,
         goal_ok: GoalFilter | None = None,
         shared: bool = False,
+        variant: EnvVariant = PLAIN,
     ) -> None:
         self.env_id, self.horizon, self.n_envs, self.workers = env_id, horizon, n_envs, workers
-        self.goal_ok, self.shared = goal_ok, shared
+        self.goal_ok, self.shared, self.variant = goal_ok, shared, variant
         self._local: _LockstepEnvs | None = None
         self._pool: ProcessPoolExecutor | None = None
 
@@ -160,7 +168,7 @@ class RolloutRunner:
 
     def _local_envs(self) -> _LockstepEnvs:
         if self._local is None:
-            self._local = _LockstepEnvs(self.env_id, self.horizon, self.n_envs, self.goal_ok)
+            self._local = _LockstepEnvs(self.env_id, self.horizon, self.n_envs, self.goal_ok, self.variant)
         return self._local
 
     def _chunks(self, spec: PolicySpec, chunks: list[np.ndarray]) -> Iterator[Episodes]:
@@ -180,6 +188,6 @@ class RolloutRunner:
                 self.workers,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_start_worker,
-                initargs=(self.env_id, self.horizon, self.n_envs, self.goal_ok),
+                initargs=(self.env_id, self.horizon, self.n_envs, self.goal_ok, self.variant),
             )
         return self._pool

@@ -1,7 +1,10 @@
-"""SB3 TD3 / DDPG with Hindsight Experience Replay, for the expert (true reward) and apprentices (w.phi)."""
+"""SB3 off-policy learners with Hindsight Experience Replay: TD3 and DDPG for the expert (true reward)
+and apprentices (w.phi); SAC and TQC (sb3-contrib) beside them for the agents a recovered reward trains."""
 
+import json
 import sys
 import time
+import zipfile
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -10,7 +13,8 @@ from typing import Any
 
 import numpy as np
 import torch
-from stable_baselines3 import DDPG, TD3, HerReplayBuffer
+from sb3_contrib import TQC
+from stable_baselines3 import DDPG, SAC, TD3, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -22,7 +26,7 @@ from stable_baselines3.td3.policies import MultiInputPolicy
 
 from common.errors import NumericalError, UserError
 from common.files import atomic_path
-from experts.envs import GoalFilter, make_env
+from experts.envs import PLAIN, EnvVariant, GoalFilter, make_env
 from experts.episodes import Episodes
 from experts.seeding import Stream
 
@@ -66,7 +70,17 @@ class _DDPG(_PolicyWarmup, DDPG):
     pass
 
 
-ALGORITHMS: dict[str, type[TD3]] = {"td3": _TD3, "ddpg": _DDPG}  # DDPG subclasses TD3
+class _SAC(_PolicyWarmup, SAC):
+    pass
+
+
+class _TQC(_PolicyWarmup, TQC):
+    pass
+
+
+ALGORITHMS: dict[str, type[OffPolicyAlgorithm]] = {"td3": _TD3, "ddpg": _DDPG, "sac": _SAC, "tqc": _TQC}
+#: Learners that explore by their policy's entropy: no action noise is added to them.
+ENTROPY_ALGORITHMS = ("sac", "tqc")
 
 
 @dataclass(frozen=True)
@@ -192,12 +206,17 @@ def _action_noise(settings: AgentSettings, action_space: Any) -> Any:
 
 
 def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
-    """A fresh TD3 or DDPG model with a HER replay buffer on ``env`` (a VecEnv)."""
+    """A fresh TD3, DDPG, SAC or TQC model with a HER replay buffer on ``env`` (a VecEnv).
+
+    SAC and TQC take the same settings but their exploration noise (their entropy explores) and keep
+    SB3's own policy class and entropy tuning (``ent_coef = "auto"``).
+    """
     if settings.algo not in ALGORITHMS:
         raise UserError(f"unknown algorithm {settings.algo!r}; choose one of {', '.join(ALGORITHMS)}")
     torch.set_num_threads(1)  # one thread is fastest for these small networks, and deterministic
+    entropy = settings.algo in ENTROPY_ALGORITHMS
     return ALGORITHMS[settings.algo](
-        _Policy,
+        "MultiInputPolicy" if entropy else _Policy,
         env,
         learning_rate=settings.learning_rate,
         buffer_size=settings.buffer_size,
@@ -207,7 +226,7 @@ def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
         gamma=settings.gamma,
         train_freq=1,
         gradient_steps=1,
-        action_noise=_action_noise(settings, env.action_space),
+        action_noise=None if entropy else _action_noise(settings, env.action_space),
         replay_buffer_class=HerReplayBuffer,
         replay_buffer_kwargs={
             "n_sampled_goal": settings.her_k,
@@ -245,17 +264,23 @@ def training_env(
     seed: int,
     reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     goal_ok: GoalFilter | None = None,
+    variant: EnvVariant = PLAIN,
 ) -> DummyVecEnv:
     """One monitored env in a DummyVecEnv: HER calls ``compute_reward`` on env 0 only."""
-    return DummyVecEnv(
-        [
-            lambda: Monitor(
-                make_env(
-                    env_id, horizon=horizon, stream=stream, seed=seed, reward_fn=reward_fn, goal_ok=goal_ok
-                )
-            )
-        ]
-    )
+
+    def build() -> Monitor:
+        env = make_env(
+            env_id,
+            horizon=horizon,
+            stream=stream,
+            seed=seed,
+            reward_fn=reward_fn,
+            goal_ok=goal_ok,
+            variant=variant,
+        )
+        return Monitor(env)
+
+    return DummyVecEnv([build])
 
 
 def add_episodes(
@@ -305,6 +330,7 @@ def train(
     replay: Episodes | None = None,
     goal_ok: GoalFilter | None = None,
     check: PeriodicCheck | None = None,
+    variant: EnvVariant = PLAIN,
 ) -> tuple[BaseAlgorithm, dict[str, Any]]:
     """Train a model for ``settings.timesteps`` env steps; return it with its training metrics.
 
@@ -317,11 +343,12 @@ def train(
     the metrics report the env steps actually taken.
     With ``replay`` (episodes already collected, e.g. the loop's random rollouts) the buffer starts with
     their transitions under ``reward_fn``; they count towards ``learning_starts``.
-    With ``goal_ok`` the env draws only the goals it accepts (a style's feasible goals).
+    With ``goal_ok`` the env draws only the goals it accepts (a style's feasible goals); ``variant`` is the
+    env's (joint angles in the observation, drawn starts).
     With ``check`` (the expert's periodic evaluation), training ends once its score reaches its target;
     the scores are in the metrics.
     """
-    env = training_env(env_id, horizon, stream, seed, reward_fn, goal_ok)
+    env = training_env(env_id, horizon, stream, seed, reward_fn, goal_ok, variant)
     model, reused = _prepared_model(settings, env, seed, init_from, replay, reward_fn)
     checker = None if check is None else _PeriodicCheckCallback(check)
     stops: list[BaseCallback] = [] if checker is None else [checker]
@@ -372,7 +399,7 @@ def _prepared_model(
 
 
 def load_model(path: Path, like: Any = None) -> BaseAlgorithm:
-    """Load a saved TD3/DDPG model; a missing or unreadable file is a :class:`UserError`.
+    """Load a saved model of :data:`ALGORITHMS`; a missing or unreadable file is a :class:`UserError`.
 
     With ``like`` (an env), the model's observation and action spaces must match that env's.
     """
@@ -394,12 +421,25 @@ def _load_any(path: Path) -> BaseAlgorithm:
     # Acting needs no replay buffer; HER's would demand an env, so load with a tiny plain one.
     no_buffer = {"replay_buffer_class": DictReplayBuffer, "replay_buffer_kwargs": {}, "buffer_size": 1}
     errors = []
-    for cls in ALGORITHMS.values():
+    for cls in _classes_to_try(path):
         try:
             return cls.load(path, device="cpu", custom_objects=no_buffer)
         except Exception as exc:  # noqa: BLE001  (SB3 raises many types for a wrong class or a bad file)
             errors.append(f"{cls.__name__}: {exc}")
-    raise UserError(f"model file {path} cannot be loaded as TD3 or DDPG ({errors[0]}); retrain with --force")
+    names = ", ".join(cls.__name__.lstrip("_") for cls in ALGORITHMS.values())
+    raise UserError(f"model file {path} cannot be loaded as {names} ({errors[0]}); retrain with --force")
+
+
+def _classes_to_try(path: Path) -> list[type[OffPolicyAlgorithm]]:
+    """Every learner class, the one whose policy module the file names first: SB3 would also load a TQC
+    file as SAC (same actor), which would then fine-tune the wrong critic."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            module = str(json.loads(archive.read("data"))["policy_class"]["__module__"])
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        module = ""
+    named = [cls for name, cls in ALGORITHMS.items() if f".{name}." in module]
+    return named + [cls for cls in ALGORITHMS.values() if cls not in named]
 
 
 def save_model(model: BaseAlgorithm, path: Path) -> None:

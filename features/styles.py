@@ -105,6 +105,17 @@ class Style:
             return self.clearance(goal) >= g.zone_goal_clearance
         return np.ones(goal.shape[:-1], dtype=bool)
 
+    def start_ok(self, start: np.ndarray) -> np.ndarray:
+        """Whether the rule holds at an end-effector start ``start`` (shape (..., 3)) for every goal
+        :meth:`goal_ok` allows, so an expert can keep it from the first step; shape (...)."""
+        g = self.geometry
+        start = np.asarray(start, dtype=np.float64)
+        if self.name == "above":
+            return start[..., 2] >= g.above_goal_z_max + g.above_margin
+        if self.name == "avoid":
+            return self.clearance(start) >= g.zone_goal_clearance
+        return np.ones(start.shape[:-1], dtype=bool)
+
     def feasibility_problem(self) -> str | None:
         """Why no expert could keep this style, or None. Checked before any training."""
         g = self.geometry

@@ -23,6 +23,8 @@ RL_ALGOS = ("td3", "ddpg")
 HER_STRATEGIES = ("future", "final", "episode")
 NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
 TRANSFER_REWARDS = ("mean", "largest-lambda", "last")
+TRANSFER_ALGOS = ("td3", "ddpg", "sac", "tqc")  # experts.training.ALGORITHMS, each with HER
+JOINT_CONTROL_ENVS = ("PandaReachJoints-v3", "PandaReachJointsDense-v3")
 EVALUATED_APPRENTICES = ("mixtures", "all")
 PEER_METHODS = ("gail", "airl")  # the adversarial learners of experts.adversarial
 PEER_GENERATORS = ("ppo", "sac")
@@ -269,7 +271,8 @@ class BCConfig:
 
 @dataclass
 class TransferConfig:
-    """[transfer]: each method's recovered reward trains a fresh TD3 + HER agent in each of these envs."""
+    """[transfer]: each method's recovered reward trains a fresh agent (TD3 + HER unless ``algo`` says
+    otherwise) in each of these envs, beside a yardstick on the true reward."""
 
     envs: list[str] = _spec(
         ["PandaReach-v3", "PandaReachJoints-v3"],
@@ -288,6 +291,35 @@ class TransferConfig:
         1e-3, "Adam learning rate of the fresh agents (the rest of the learner is [apprentice]'s)"
     )
     seed: int = _spec(0, "an integer >= 0", lambda v: v >= 0, "root of the fresh agents' own seeds")
+    algo: str = _choice(
+        "td3",
+        TRANSFER_ALGOS,
+        "learner of the fresh agents and their yardstick, with HER and the rest of [apprentice]'s settings "
+        "(sac, tqc: no action noise; their entropy explores)",
+    )
+    joint_angles: bool = _spec(
+        False,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "in joint control (PandaReachJoints-v3) the observation also holds the arm's 7 joint angles",
+    )
+    start_box: list[list[float]] = _spec(
+        [],
+        "[] or [[x, y, z], [x, y, z]], a low corner below a high one, metres",
+        lambda v: v == [] or (len(v) == 2 and all(len(c) == 3 for c in v) and all(map(_le, *v))),
+        "[]: panda-gym's one start pose; else every episode of the fresh agents starts with the end-effector "
+        "at a point of this box drawn from its reset seed (where the style can be kept), goals unchanged",
+    )
+    recovered: bool = _spec(
+        True,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "train agents on each method's recovered reward (false: the yardstick alone, to choose a learner)",
+    )
+
+
+def _le(low: float, high: float) -> bool:
+    return low <= high
 
 
 def _budgets(v: Any) -> bool:

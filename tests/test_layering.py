@@ -1,7 +1,7 @@
 """The dependency direction of the design, from numpy up to the command line.
 
-common, features (numpy) <- irl.maths (+ cvxpy, scipy) <- experts (+ SB3, torch, the simulator, minari,
-imitation; never irl) <- irl.pipeline, irl.bench, irl.cli <- irl.report (+ matplotlib, nowhere else);
+common, features (numpy) <- irl.maths (+ cvxpy, scipy) <- experts (+ SB3, sb3-contrib, torch, the simulator,
+minari, imitation; never irl) <- irl.pipeline, irl.bench, irl.cli <- irl.report (+ matplotlib, nowhere else);
 Ray only in irl.sweep.
 """
 
@@ -16,7 +16,7 @@ import pytest
 from tests.conftest import ROOT
 
 STDLIB = set(sys.stdlib_module_names)
-SIMULATOR = {"stable_baselines3", "torch", "gymnasium", "panda_gym", "pybullet", "experts"}
+SIMULATOR = {"stable_baselines3", "sb3_contrib", "torch", "gymnasium", "panda_gym", "pybullet", "experts"}
 
 
 def _imports(path: Path) -> set[str]:
@@ -66,6 +66,7 @@ def test_the_simulator_layer_never_imports_irl(path):
         "experts",
         "torch",
         "stable_baselines3",
+        "sb3_contrib",  # TQC, a learner for the agents a recovered reward trains
         "gymnasium",
         "tqdm",
         "minari",

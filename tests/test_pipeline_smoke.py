@@ -285,6 +285,38 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
     ] * 3
 
 
+def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, tmp_path, capsys):
+    """[transfer] algo, joint_angles and start_box reach the agents; the yardstick alone (recovered =
+    false) needs no method's agent, and the same yardstick is reused once the methods' agents join."""
+    from experts.training import load_model
+
+    run = _own_copy(smoke_run, tmp_path)
+    box = "transfer.start_box=[[-0.08, -0.1, 0.12], [0.12, 0.1, 0.28]]"
+    unreachable = "transfer.start_box=[[-0.08, -0.1, 0.12], [0.9, 0.1, 0.28]]"
+    options = ["transfer.timesteps=120", 'transfer.envs=["PandaReach-v3", "PandaReachJoints-v3"]']
+    options += ["transfer.algo=tqc", "transfer.joint_angles=true", box]
+    sets = [part for option in options for part in ("--set", option)]
+    capsys.readouterr()
+    assert main(["transfer", "--run-dir", str(run), *sets, "--set", unreachable]) == 2
+    error = capsys.readouterr().err
+    assert "the arm cannot reach [0.9" in error and "shrink the box" in error and "Traceback" not in error
+    assert not (run / "transfer").exists()  # refused before any training
+    assert main(["transfer", "--run-dir", str(run), *sets, "--set", "transfer.recovered=false"]) == 0
+    results = json.loads((run / "transfer/results.json").read_text())
+    assert (results["algo"], results["joint_angles"], len(results["start_box"])) == ("tqc", True, 2)
+    assert [a["method"] for a in results["agents"]] == ["true-reward"] * 2
+    assert {a["algo"] for a in results["agents"]} == {"tqc"}
+    joints = load_model(run / "transfer/true-reward/PandaReachJoints-v3/model.zip")
+    plain = load_model(run / "transfer/true-reward/PandaReach-v3/model.zip")
+    assert type(joints).__name__ == "_TQC"
+    assert joints.observation_space["observation"].shape == (13,)  # 6 of the robot + 7 joint angles
+    assert plain.observation_space["observation"].shape == (6,)  # joint angles only in joint control
+    capsys.readouterr()
+    assert main(["transfer", "--run-dir", str(run), "--set", "transfer.recovered=true"]) == 0  # the rest kept
+    assert capsys.readouterr().err.count("finished earlier; reused") == 2  # the yardsticks
+    assert len(json.loads((run / "transfer/results.json").read_text())["agents"]) == 6
+
+
 def _history(ws, lam):
     """A history.json record with the given apprentices' w's and mixture weights (the rest filler)."""
     from common.records import from_json_data

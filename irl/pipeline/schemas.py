@@ -97,6 +97,9 @@ class TransferResults:
     timesteps: int
     reward: str
     agents: tuple[Scores, ...]
+    algo: str = "td3"  # [transfer] algo (records written before it existed were TD3's)
+    joint_angles: bool = False
+    start_box: list[list[float]] = field(default_factory=list)
 
 
 @dataclass(frozen=True)

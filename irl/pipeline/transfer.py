@@ -1,9 +1,11 @@
 """The transfer stage: each method's recovered reward trains a fresh agent somewhere else.
 
-For every method and every env of ``[transfer] envs``, a TD3/DDPG + HER agent learns from scratch (no
-warm start, no reused buffer, a seed of its own) on r = w . phi, and is scored like every policy in
-``evaluate``: true success, return, style metrics, and seen against unseen goals under a
-``[demos] goal_region``.
+For every method and every env of ``[transfer] envs``, an agent of ``[transfer] algo`` (TD3, DDPG, SAC or
+TQC, with HER) learns from scratch (no warm start, no reused buffer, a seed of its own) on r = w . phi,
+and is scored like every policy in ``evaluate``: true success, return, style metrics, and seen against
+unseen goals under a ``[demos] goal_region``. ``[transfer] joint_angles`` puts the arm's joint angles
+in joint control's observation; ``[transfer] start_box`` draws each episode's start (training and
+scoring alike; a box the arm cannot reach is refused before any training).
 
 Which w (``[transfer] reward``). The loop trains each apprentice on one w, and after the first those
 w's are corrections relative to the policies found so far: a warm-started apprentice needs only to be
@@ -27,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from common.errors import UserError
 from common.files import content_key, read_json, staged_folder, write_json
 from common.records import write_record
 from experts.rollouts import RolloutRunner
@@ -39,13 +42,24 @@ from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
 from irl.pipeline.rundir import TRUE_REWARD_AGENT, RunPaths
 from irl.pipeline.schemas import TransferResults
-from irl.pipeline.wiring import agent_settings, feature_map_of, rollout_runner, true_weights
+from irl.pipeline.wiring import agent_settings, env_variant, feature_map_of, rollout_runner, true_weights
+
+#: [transfer] keys added after the first agents were kept, with the values those agents were made with:
+#: a key at that value is left out of the agent's digest, so those agents stay reusable.
+_LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": []}
 
 
 def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
     """Everything a transferred agent depends on, as a digest: a finished agent is reused only if equal."""
     sections = config.to_dict()
     learner = {k: sections["transfer"][k] for k in ("timesteps", "learning_rate", "seed")}
+    variant = env_variant(config, env_id)
+    later = {
+        "algo": config.transfer.algo,
+        "joint_angles": variant.joint_angles,
+        "start_box": config.transfer.start_box,
+    }
+    learner |= {k: v for k, v in later.items() if v != _LATER_KEYS[k]}
     record = {
         "method": method,
         "env_id": env_id,
@@ -80,11 +94,13 @@ def _train_and_score(
     reward = LinearReward.for_apprentice(feature_map_of(config), w)
     settings = dataclasses.replace(
         agent_settings(config.apprentice, config.features.gamma),
+        algo=cfg.algo,
         timesteps=cfg.timesteps,
         learning_rate=cfg.learning_rate,
     )
     seed = transfer_seed(cfg.seed, method, env_id)
-    log(f"transfer: {method} in {env_id}: training from scratch on w = {np.round(reward.w, 3).tolist()}")
+    w_text = np.round(reward.w, 3).tolist()
+    log(f"transfer: {method} in {env_id}: {cfg.algo.upper()} from scratch on w = {w_text}")
     start = time.perf_counter()
     model, metrics = train(
         settings,
@@ -94,6 +110,7 @@ def _train_and_score(
         Stream.TRANSFER_TRAIN,
         reward_fn=reward,
         goal_ok=config.goal_filter(),
+        variant=runner.variant,
     )
     with staged_folder(folder) as staging:
         save_model(model, staging / "model.zip")
@@ -117,6 +134,19 @@ def _train_and_score(
     return result
 
 
+def check_start_box(config: Config) -> None:
+    """A [transfer] start_box the arm cannot reach in every env is a user error, before any training."""
+    from experts.envs import StartBox, unreachable_corner
+
+    if not config.transfer.start_box:
+        return
+    box = StartBox(*(tuple(corner) for corner in config.transfer.start_box))  # type: ignore[arg-type]
+    for env_id in config.transfer.envs:
+        problem = unreachable_corner(env_id, box)
+        if problem is not None:
+            raise UserError(f"transfer.start_box = {config.transfer.start_box}: {problem}; shrink the box")
+
+
 def run_transfer(job: StageJob) -> None:
     """Every method's reward and the true one, a fresh agent each per env of [transfer] envs ->
     ``transfer/results.json``."""
@@ -124,21 +154,26 @@ def run_transfer(job: StageJob) -> None:
     methods = list(config.irl.methods)
     if job.force and paths.transfer_dir.exists():
         shutil.rmtree(paths.transfer_dir)
+    check_start_box(config)
+    cfg = config.transfer
     rewards = {
-        m: transfer_weights(load_history(paths.history(m), m), config.transfer.reward) for m in methods
+        m: transfer_weights(load_history(paths.history(m), m), cfg.reward) for m in methods if cfg.recovered
     }
     rewards[TRUE_REWARD_AGENT] = ([], true_weights(config)[0])  # the yardstick: w* of the true reward
     agents = []
-    for env_id in config.transfer.envs:  # one pool of rollout workers per env, for all its agents
-        with rollout_runner(config, env_id=env_id) as runner:
+    for env_id in cfg.envs:  # one pool of rollout workers per env, for all its agents
+        with rollout_runner(config, env_id=env_id, variant=env_variant(config, env_id)) as runner:
             for method, (indices, w) in rewards.items():
                 result = _train_and_score(config, paths, method, w, runner, log)
                 agents.append({**result, "from_apprentices": indices})
     results = TransferResults(
-        envs=list(config.transfer.envs),
-        timesteps=config.transfer.timesteps,
-        reward=config.transfer.reward,
+        envs=list(cfg.envs),
+        timesteps=cfg.timesteps,
+        reward=cfg.reward,
         agents=tuple(agents),
+        algo=cfg.algo,
+        joint_angles=cfg.joint_angles,
+        start_box=cfg.start_box,
     )
     write_record(paths.transfer_results, results)
     log(f"transfer: {len(agents)} agents -> {paths.transfer_results}")

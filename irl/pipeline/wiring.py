@@ -14,10 +14,11 @@ import numpy as np
 
 from experts.episodes import Episodes
 from features import FeatureMap, LinearReward, get_feature_map
-from irl.config import AgentConfig, Config
+from irl.config import JOINT_CONTROL_ENVS, AgentConfig, Config
 from irl.pipeline.rundir import RunPaths
 
 if TYPE_CHECKING:
+    from experts.envs import EnvVariant
     from experts.policies import PolicySpec
     from experts.rollouts import RolloutRunner
     from experts.training import AgentSettings
@@ -37,14 +38,35 @@ def feature_map_of(config: Config) -> FeatureMap:
     return get_feature_map(config.features.map, config.style.geometry())
 
 
-def rollout_runner(config: Config, env_id: str | None = None, demo_goals: bool = False) -> "RolloutRunner":
-    """A runner on the run's env (or ``env_id``) and goals (or, with ``demo_goals``, the demonstrations'
-    goals: those of [demos] goal_region too); inside :func:`one_rollout_pool`, the run's own runner is
-    the one that block keeps open."""
+def env_variant(config: Config, env_id: str) -> "EnvVariant":
+    """How ``[transfer]`` departs from panda-gym in ``env_id``: the joint angles in joint control's
+    observation, and starts drawn in the start box where the run's style can be kept from them."""
+    from experts.envs import EnvVariant, StartBox
+
+    cfg, style = config.transfer, config.run_style
+    starts = None
+    if cfg.start_box:
+        low, high = (tuple(corner) for corner in cfg.start_box)
+        starts = StartBox(low, high, style.start_ok if style.active else None)  # type: ignore[arg-type]
+    return EnvVariant(joint_angles=cfg.joint_angles and env_id in JOINT_CONTROL_ENVS, starts=starts)
+
+
+def rollout_runner(
+    config: Config,
+    env_id: str | None = None,
+    demo_goals: bool = False,
+    variant: "EnvVariant | None" = None,
+) -> "RolloutRunner":
+    """A runner on the run's env (or ``env_id``, as ``variant`` changes it) and goals (or, with
+    ``demo_goals``, the demonstrations' goals: those of [demos] goal_region too); inside
+    :func:`one_rollout_pool`, the run's own runner is the one that block keeps open."""
+    from experts.envs import PLAIN
     from experts.rollouts import RolloutRunner
 
+    variant = variant or PLAIN
     goal_ok = config.demo_goal_filter() if demo_goals else config.goal_filter()
     own = env_id in (None, config.run.env_id) and not (demo_goals and config.demo_region is not None)
+    own = own and variant == PLAIN
     if own and _shared.active and _shared.runner is not None:
         return _shared.runner
     runner = RolloutRunner(
@@ -53,6 +75,7 @@ def rollout_runner(config: Config, env_id: str | None = None, demo_goals: bool =
         workers=config.compute.workers,
         goal_ok=goal_ok,
         shared=own and _shared.active,
+        variant=variant,
     )
     if own and _shared.active:
         _shared.runner = runner

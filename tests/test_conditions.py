@@ -1,0 +1,155 @@
+"""Conditions the demonstrations never saw: drawn start states, joint angles in the observation, and the
+learners (TD3, DDPG, SAC, TQC) a recovered reward trains, all on the real simulator."""
+
+import numpy as np
+import pytest
+
+from common.errors import UserError
+from experts.envs import (
+    TRUE_REWARD,
+    EnvVariant,
+    StartBox,
+    make_env,
+    unreachable_corner,
+)
+from experts.policies import SB3Policy
+from experts.rollouts import RolloutRunner
+from experts.seeding import Stream
+from experts.training import (
+    ALGORITHMS,
+    AgentSettings,
+    build_model,
+    load_model,
+    save_model,
+    train,
+    training_env,
+)
+from features import get_feature_map
+from features.styles import Style
+from tests.conftest import TINY, sampled_rewards
+
+BOX = StartBox((-0.08, -0.10, 0.12), (0.12, 0.10, 0.28))
+
+
+def _env(variant, env_id="PandaReach-v3", seed=0):
+    return make_env(env_id, horizon=20, stream=Stream.EVALUATION, seed=seed, variant=variant)
+
+
+def test_drawn_starts_lie_in_the_box_and_leave_the_goal_alone():
+    plain, drawn = _env(EnvVariant()), _env(EnvVariant(starts=BOX))
+    starts = []
+    for seed in range(12):
+        obs_plain, _ = plain.reset(seed=seed)
+        obs, info = drawn.reset(seed=seed)
+        np.testing.assert_array_equal(obs["desired_goal"], obs_plain["desired_goal"])  # goals unchanged
+        np.testing.assert_allclose(obs["observation"][:3], obs["achieved_goal"])  # the state says it
+        assert np.all(obs["achieved_goal"] >= np.array(BOX.low) - 0.005)
+        assert np.all(obs["achieved_goal"] <= np.array(BOX.high) + 0.005)
+        assert bool(info["is_success"]) == (np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]) < 0.05)
+        starts.append(obs["achieved_goal"])
+    assert np.ptp(np.array(starts), axis=0).min() > 0.05  # the starts spread over the box
+    # panda-gym's own start is one point, far from most drawn ones
+    assert np.linalg.norm(np.array(starts) - obs_plain["achieved_goal"], axis=1).max() > 0.05
+
+
+def test_one_reset_seed_gives_one_start_and_the_reward_is_the_tasks():
+    a, b = _env(EnvVariant(starts=BOX)), _env(EnvVariant(starts=BOX), seed=5)
+    first, _ = a.reset(seed=7)
+    a.reset(seed=8)
+    again, _ = b.reset(seed=7)
+    np.testing.assert_array_equal(first["achieved_goal"], again["achieved_goal"])
+    for _ in range(5):
+        obs, reward, _, _, info = b.step(np.array([0.3, -0.2, 0.1], np.float32))
+        distance = np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"])
+        assert reward == info[TRUE_REWARD] == -float(distance >= 0.05)  # the sparse task reward, untouched
+
+
+@pytest.mark.parametrize("name", ["above", "avoid"])
+def test_a_styles_start_rule_is_kept(name):
+    style = Style(name)
+    box = StartBox((-0.12, -0.12, 0.05), (0.12, 0.12, 0.25), start_ok=style.start_ok)  # around the zone
+    env = _env(EnvVariant(starts=box))
+    starts = np.array([env.reset(seed=seed)[0]["achieved_goal"] for seed in range(10)])
+    assert style.start_ok(starts + np.array([0, 0, 0.005])).all() if name == "above" else True
+    if name == "avoid":
+        assert (style.clearance(starts) > style.geometry.zone_goal_clearance - 0.005).all()
+
+
+def test_a_box_the_style_rules_out_is_an_error():
+    tight = StartBox(
+        (-0.05, -0.05, 0.10), (0.05, 0.05, 0.20), start_ok=Style("avoid").start_ok
+    )  # in the zone
+    with pytest.raises(UserError, match="no start out of 1000 draws"):
+        _env(EnvVariant(starts=tight)).reset(seed=0)
+
+
+def test_a_box_the_arm_cannot_reach_is_named():
+    assert unreachable_corner("PandaReach-v3", BOX) is None
+    assert "cannot reach" in unreachable_corner("PandaReach-v3", StartBox((0.0, 0.0, 0.1), (0.9, 0.1, 0.2)))
+    assert "table" in unreachable_corner("PandaReach-v3", StartBox((0.0, 0.0, -0.1), (0.1, 0.1, 0.2)))
+    assert "not below" in unreachable_corner("PandaReach-v3", StartBox((0.1, 0.0, 0.1), (0.0, 0.1, 0.2)))
+
+
+def test_joint_angles_are_appended_to_the_observation():
+    env = _env(EnvVariant(joint_angles=True), env_id="PandaReachJoints-v3")
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space["observation"].shape == (13,) and obs["observation"].shape == (13,)
+    neutral = env.unwrapped.robot.neutral_joint_values[:7]
+    np.testing.assert_allclose(obs["observation"][6:], neutral, atol=1e-5)
+    obs, *_ = env.step(np.full(7, 0.5, np.float32))
+    robot = env.unwrapped.robot
+    np.testing.assert_allclose(
+        obs["observation"][6:], [robot.get_joint_angle(i) for i in range(7)], atol=1e-6
+    )
+    assert not np.allclose(obs["observation"][6:], neutral)
+    assert env.observation_space.contains(obs)
+
+
+def test_rollouts_of_a_variant_run_in_its_envs():
+    variant = EnvVariant(joint_angles=True, starts=BOX)
+    with RolloutRunner("PandaReach-v3", 5, n_envs=2, workers=2, variant=variant) as runner:
+        from experts.policies import Random
+
+        episodes = runner.run(Random((0,)), np.array([1, 2, 3]))
+    assert episodes.observation.shape == (3, 6, 13)
+    direct = _env(variant).reset(seed=2)[0]
+    np.testing.assert_allclose(episodes.achieved_goal[1, 0], direct["achieved_goal"])
+
+
+@pytest.mark.parametrize("algo", sorted(ALGORITHMS))
+def test_each_learner_builds_relabels_with_the_learned_reward_and_loads(tmp_path, algo, true_reward_calls):
+    """Every learner a transfer may use trains on w . phi only (HER relabels with it, never the env's
+    reward), in a variant env, and comes back from its file acting as it did."""
+    phi, w = get_feature_map("reach_rbf"), np.array([-1.0, 0.3, -0.2, 0.5])
+    settings = AgentSettings(algo=algo, **TINY)
+    model, metrics = train(
+        settings,
+        "PandaReach-v3",
+        20,
+        seed=0,
+        stream=Stream.TRANSFER_TRAIN,
+        reward_fn=lambda ag, dg: phi(ag, dg) @ w,
+        progress_bar=False,
+        variant=EnvVariant(joint_angles=True, starts=BOX),
+    )
+    assert metrics["timesteps"] == 150 and metrics["algo"] == algo
+    assert true_reward_calls == []
+    rewards, achieved, desired = sampled_rewards(model)
+    np.testing.assert_allclose(rewards, phi(achieved, desired) @ w, atol=1e-5)
+    path = tmp_path / "model.zip"
+    save_model(model, path)
+    loaded = load_model(path)
+    assert type(loaded) is ALGORITHMS["td3" if algo == "ddpg" else algo]  # DDPG loads as the TD3 it is
+    obs = {
+        "observation": np.zeros((2, 13), np.float32),
+        "achieved_goal": np.zeros((2, 3), np.float32),
+        "desired_goal": np.full((2, 3), 0.1, np.float32),
+    }
+    np.testing.assert_allclose(SB3Policy(loaded)(obs), SB3Policy(model)(obs), atol=1e-6)
+
+
+def test_entropy_learners_add_no_action_noise():
+    env = training_env("PandaReach-v3", 20, Stream.TRANSFER_TRAIN, 0)
+    for algo in ("sac", "tqc"):
+        assert build_model(AgentSettings(algo=algo, **TINY), env, seed=0).action_noise is None
+    assert build_model(AgentSettings(algo="td3", **TINY), env, seed=0).action_noise is not None
