@@ -310,6 +310,13 @@ class TransferConfig:
         "[]: panda-gym's one start pose; else every episode of the fresh agents starts with the end-effector "
         "at a point of this box drawn from its reset seed (where the style can be kept), goals unchanged",
     )
+    fine_tune: bool = _spec(
+        False,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "also, in each env, train a task-only agent on the task reward and fine-tune it on each reward for "
+        "timesteps more (the same learner)",
+    )
     recovered: bool = _spec(
         True,
         "true or false",

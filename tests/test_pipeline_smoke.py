@@ -317,6 +317,44 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
     assert len(json.loads((run / "transfer/results.json").read_text())["agents"]) == 6
 
 
+def test_fine_tuned_transfer_starts_from_the_envs_task_only_agent(smoke_run, tmp_path, capsys):
+    import torch
+
+    from experts.training import load_model
+
+    run = _own_copy(smoke_run, tmp_path)
+    sets = ["--set", "transfer.timesteps=120", "--set", 'transfer.envs=["PandaReach-v3"]']
+    assert main(["transfer", "--run-dir", str(run), *sets, "--set", "transfer.fine_tune=true"]) == 0
+    results = json.loads((run / "transfer/results.json").read_text())
+    assert results["fine_tune"] is True
+    kinds = [(a["method"], a["start"]) for a in results["agents"]]
+    rewards = ["max-margin", "projection", "true-reward"]
+    assert kinds == [(m, "scratch") for m in rewards] + [("task-only", "scratch")] + [
+        (m, "task-only") for m in rewards
+    ]
+    source = next(a for a in results["agents"] if a["method"] == "task-only")
+    assert source["w"] is None  # the env's own task reward
+
+    def actor(path):
+        return torch.cat([p.flatten() for p in load_model(run / path / "model.zip").actor.parameters()])
+
+    start = actor("transfer/task-only/PandaReach-v3")
+    tuned, fresh = (
+        actor("transfer/fine-tuned/max-margin/PandaReach-v3"),
+        actor("transfer/max-margin/PandaReach-v3"),
+    )
+    assert (tuned - start).norm() < 0.2 * (fresh - start).norm()  # 20 updates away from where it started
+    (run / "transfer/results.json").unlink()
+    capsys.readouterr()
+    assert main(["transfer", "--run-dir", str(run)]) == 0
+    assert capsys.readouterr().err.count("finished earlier; reused") == 7  # the fine-tunes kept too
+    assert main(["report", "--run-dir", str(run)]) == 0
+    markdown = (run / "report/report.md").read_text()
+    assert "| max-margin reward -> task-only agent fine-tuned | PandaReach-v3 | all |" in markdown
+    assert "| task reward -> fresh agent (task-only, the fine-tunes' start) | PandaReach-v3 |" in markdown
+    assert "fine-tuned on the recovered rewards: max-margin in PandaReach-v3 " in markdown
+
+
 def _history(ws, lam):
     """A history.json record with the given apprentices' w's and mixture weights (the rest filler)."""
     from common.records import from_json_data

@@ -13,6 +13,8 @@ MU_EPISODES = "mu_episodes.npz"
 #: The yardstick agent's name where a method's would be (``transfer/<name>/<env>/``, its results'
 #: ``method``): the agent ``irl transfer`` trains on the true reward.
 TRUE_REWARD_AGENT = "true-reward"
+#: The transfer agent trained on an env's own task reward, the start of every fine-tune there.
+TASK_ONLY_AGENT = "task-only"
 
 
 @dataclass(frozen=True)

@@ -100,6 +100,7 @@ class TransferResults:
     algo: str = "td3"  # [transfer] algo (records written before it existed were TD3's)
     joint_angles: bool = False
     start_box: list[list[float]] = field(default_factory=list)
+    fine_tune: bool = False
 
 
 @dataclass(frozen=True)

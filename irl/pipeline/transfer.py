@@ -7,6 +7,12 @@ unseen goals under a ``[demos] goal_region``. ``[transfer] joint_angles`` puts t
 in joint control's observation; ``[transfer] start_box`` draws each episode's start (training and
 scoring alike; a box the arm cannot reach is refused before any training).
 
+Fine-tuned transfer (``[transfer] fine_tune``). A user with a working reacher in an env fine-tunes it on a
+recovered reward. In each env the same learner first trains a task-only agent on the env's own task
+reward (success - 1, no style; the same budget), then each reward (the methods' and the true one) trains
+a copy of it for the same budget more: its networks, a fresh optimiser and replay buffer (see
+:func:`experts.training.start_from_policy`).
+
 Which w (``[transfer] reward``). The loop trains each apprentice on one w, and after the first those
 w's are corrections relative to the policies found so far: a warm-started apprentice needs only to be
 pushed away from what it already does. Measured on ``configs/reach.toml``, the w of the apprentice with
@@ -25,6 +31,7 @@ agent that fails where the true reward's agent also fails shows the learner's li
 import dataclasses
 import shutil
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -40,7 +47,7 @@ from irl.pipeline.evaluate import true_task_scores
 from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
-from irl.pipeline.rundir import TRUE_REWARD_AGENT, RunPaths
+from irl.pipeline.rundir import TASK_ONLY_AGENT, TRUE_REWARD_AGENT, RunPaths
 from irl.pipeline.schemas import TransferResults
 from irl.pipeline.wiring import agent_settings, env_variant, feature_map_of, rollout_runner, true_weights
 
@@ -49,7 +56,25 @@ from irl.pipeline.wiring import agent_settings, env_variant, feature_map_of, rol
 _LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": []}
 
 
-def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
+#: Where an agent starts: from scratch, or from the env's task-only agent (a fine-tune).
+SCRATCH, FINE_TUNED = "scratch", "task-only"
+
+
+@dataclass(frozen=True)
+class _Agent:
+    """One agent the stage trains in an env: on which reward, from what."""
+
+    method: str  # an IRL method, the yardstick (TRUE_REWARD_AGENT) or TASK_ONLY_AGENT
+    w: np.ndarray | None  # None: the env's own task reward (the task-only agent)
+    start: str = SCRATCH
+
+    @property
+    def name(self) -> str:
+        """Its folder under ``transfer/`` and the label of its seed."""
+        return self.method if self.start == SCRATCH else f"fine-tuned/{self.method}"
+
+
+def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | None) -> str:
     """Everything a transferred agent depends on, as a digest: a finished agent is reused only if equal."""
     sections = config.to_dict()
     learner = {k: sections["transfer"][k] for k in ("timesteps", "learning_rate", "seed")}
@@ -61,9 +86,10 @@ def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
     }
     learner |= {k: v for k, v in later.items() if v != _LATER_KEYS[k]}
     record = {
-        "method": method,
+        "method": agent.method,
         "env_id": env_id,
-        "w": np.round(w, 9).tolist(),  # [transfer] envs and reward only choose which agents there are
+        # [transfer] envs and reward only choose which agents there are
+        "w": "task reward" if agent.w is None else np.round(agent.w, 9).tolist(),
         "config": {
             **{k: sections[k] for k in ("run", "style", "features", "apprentice")},
             "transfer": learner,
@@ -72,35 +98,43 @@ def _agent_key(config: Config, method: str, env_id: str, w: np.ndarray) -> str:
         "episodes": config.evaluate.episodes,
         "region": config.demos.goal_region,
     }
+    if agent.start != SCRATCH:
+        record["fine_tuned_from"] = source_key  # the task-only agent it starts from, by its own key
     return content_key(record)
 
 
 def _train_and_score(
-    config: Config, paths: RunPaths, method: str, w: np.ndarray, runner: RolloutRunner, log: Log
+    config: Config,
+    paths: RunPaths,
+    agent: _Agent,
+    runner: RolloutRunner,
+    log: Log,
+    source: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Train one agent from scratch on w . phi in the env of ``runner`` and score it there; its folder
-    appears whole."""
+    """Train one agent in the env of ``runner`` on ``agent``'s reward, from scratch or (a fine-tune) from
+    the networks of ``source``'s model, and score it there; its folder appears whole."""
     from experts.policies import Saved
     from experts.training import save_model, train
 
     cfg, run, env_id = config.transfer, config.run, runner.env_id
-    folder = paths.transfer_agent(method, env_id)
-    key = _agent_key(config, method, env_id, w)
+    folder = paths.transfer_agent(agent.name, env_id)
+    key = _agent_key(config, agent, env_id, None if source is None else source["key"])
     if (folder / "metrics.json").is_file():
         done = read_json(folder / "metrics.json", "transfer metrics", "transfer --force")
         if done.get("key") == key:
-            log(f"transfer: {method} in {env_id}: finished earlier; reused")
+            log(f"transfer: {agent.name} in {env_id}: finished earlier; reused")
             return done
-    reward = LinearReward.for_apprentice(feature_map_of(config), w)
+    reward = None if agent.w is None else LinearReward.for_apprentice(feature_map_of(config), agent.w)
     settings = dataclasses.replace(
         agent_settings(config.apprentice, config.features.gamma),
         algo=cfg.algo,
         timesteps=cfg.timesteps,
         learning_rate=cfg.learning_rate,
     )
-    seed = transfer_seed(cfg.seed, method, env_id)
-    w_text = np.round(reward.w, 3).tolist()
-    log(f"transfer: {method} in {env_id}: {cfg.algo.upper()} from scratch on w = {w_text}")
+    seed = transfer_seed(cfg.seed, agent.name, env_id)
+    on = "the task reward" if reward is None else f"w = {np.round(reward.w, 3).tolist()}"
+    start_from = "from scratch" if source is None else "from the task-only agent"
+    log(f"transfer: {agent.name} in {env_id}: {cfg.algo.upper()} {start_from} on {on}")
     start = time.perf_counter()
     model, metrics = train(
         settings,
@@ -111,6 +145,7 @@ def _train_and_score(
         reward_fn=reward,
         goal_ok=config.goal_filter(),
         variant=runner.variant,
+        init_from=None if source is None else paths.transfer_agent(TASK_ONLY_AGENT, env_id) / "model.zip",
     )
     with staged_folder(folder) as staging:
         save_model(model, staging / "model.zip")
@@ -118,17 +153,18 @@ def _train_and_score(
         episodes = runner.run(Saved(staging / "model.zip"), seeds)
         result = {
             "key": key,
-            "method": method,
+            "method": agent.method,
+            "start": agent.start,
             "env_id": env_id,
             "seed": seed,
-            "w": reward.w.tolist(),
+            "w": None if reward is None else reward.w.tolist(),
             **metrics,
             **true_task_scores(config, episodes),
             "wall_s": round(time.perf_counter() - start, 3),
         }
         write_json(staging / "metrics.json", result)
     log(
-        f"transfer: {method} in {env_id}: success {result['success_rate']:.3f} "
+        f"transfer: {agent.name} in {env_id}: success {result['success_rate']:.3f} "
         f"({metrics['timesteps']} env steps, {result['wall_s']:.0f} s)"
     )
     return result
@@ -164,8 +200,15 @@ def run_transfer(job: StageJob) -> None:
     for env_id in cfg.envs:  # one pool of rollout workers per env, for all its agents
         with rollout_runner(config, env_id=env_id, variant=env_variant(config, env_id)) as runner:
             for method, (indices, w) in rewards.items():
-                result = _train_and_score(config, paths, method, w, runner, log)
+                result = _train_and_score(config, paths, _Agent(method, w), runner, log)
                 agents.append({**result, "from_apprentices": indices})
+            if not cfg.fine_tune:
+                continue
+            source = _train_and_score(config, paths, _Agent(TASK_ONLY_AGENT, None), runner, log)
+            agents.append({**source, "from_apprentices": []})
+            for method, (indices, w) in rewards.items():
+                tuned = _train_and_score(config, paths, _Agent(method, w, FINE_TUNED), runner, log, source)
+                agents.append({**tuned, "from_apprentices": indices})
     results = TransferResults(
         envs=list(cfg.envs),
         timesteps=cfg.timesteps,
@@ -174,6 +217,7 @@ def run_transfer(job: StageJob) -> None:
         algo=cfg.algo,
         joint_angles=cfg.joint_angles,
         start_box=cfg.start_box,
+        fine_tune=cfg.fine_tune,
     )
     write_record(paths.transfer_results, results)
     log(f"transfer: {len(agents)} agents -> {paths.transfer_results}")

@@ -5,7 +5,7 @@ yardstick."""
 
 from typing import Any
 
-from irl.pipeline.rundir import TRUE_REWARD_AGENT
+from irl.pipeline.rundir import TASK_ONLY_AGENT, TRUE_REWARD_AGENT
 from irl.pipeline.schemas import EvaluationRecord, PeerResults, TransferResults
 
 BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this env takes 7 joint-angle steps"
@@ -15,10 +15,19 @@ BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this en
 PEER_LABELS = {"gail": "GAIL (imitation)", "airl": "AIRL (imitation)"}
 
 
-def _agent_label(method: str) -> str:
+def _agent_label(agent: dict[str, Any]) -> str:
+    method, tuned = agent["method"], agent.get("start", "scratch") != "scratch"
+    if method == TASK_ONLY_AGENT:
+        return "task reward -> fresh agent (task-only, the fine-tunes' start)"
+    target = "task-only agent fine-tuned" if tuned else "fresh agent"
     if method == TRUE_REWARD_AGENT:
-        return "true reward -> fresh agent (yardstick)"
-    return f"{method} reward -> fresh agent"
+        return f"true reward -> {target} (yardstick)"
+    return f"{method} reward -> {target}"
+
+
+def _agent_cost(agent: dict[str, Any]) -> str:
+    more = " more" if agent.get("start", "scratch") != "scratch" else ""
+    return f"{agent['timesteps']} env steps{more}"
 
 
 def _ci(entry: dict[str, Any], rate: str, ci: str) -> str:
@@ -96,9 +105,7 @@ def baseline_rows(
                 ["bc", env, "all", BC_CANNOT_ACT if "Joints" in env else "not evaluated", *([""] * style), ""]
             )
         for agent in (a for a in transfer.agents if a["env_id"] == env):
-            rows += _goal_rows(
-                _agent_label(agent["method"]), env, agent, f"{agent['timesteps']} env steps", style
-            )
+            rows += _goal_rows(_agent_label(agent), env, agent, _agent_cost(agent), style)
     return rows
 
 
@@ -146,18 +153,27 @@ def baseline_finding(
                 text += f"; {lead}: {part}"
     if transfer is not None:
 
-        def agents(true_reward: bool) -> str:
+        def agents(true_reward: bool, start: str = "scratch") -> str:
             return ", ".join(
                 ("" if true_reward else f"{a['method']} ")
                 + f"in {a['env_id']} {rate(a)}"
                 + (f" (unseen goals {rate(a['goals']['unseen'])})" if "unseen" in a.get("goals", {}) else "")
                 for a in transfer.agents
                 if (a["method"] == TRUE_REWARD_AGENT) == true_reward
+                and a["method"] != TASK_ONLY_AGENT
+                and a.get("start", "scratch") == start
             )
 
-        text += "; fresh agents trained from scratch on the recovered rewards: " + agents(False)
-        if any("Joints" in env for env in transfer.envs):
-            text += ", where BC cannot act at all"
+        if part := agents(False):
+            text += "; fresh agents trained from scratch on the recovered rewards: " + part
+            if any("Joints" in env for env in transfer.envs):
+                text += ", where BC cannot act at all"
         if any(a["method"] == TRUE_REWARD_AGENT for a in transfer.agents):
             text += "; the same learner on the true reward: " + agents(True)
+        if transfer.fine_tune:
+            sources = ", ".join(
+                f"in {a['env_id']} {rate(a)}" for a in transfer.agents if a["method"] == TASK_ONLY_AGENT
+            )
+            text += f"; each env's task-only agent ({sources}) fine-tuned on the recovered rewards: "
+            text += agents(False, "task-only") + ", on the true reward: " + agents(True, "task-only")
     return text + "."
