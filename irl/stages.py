@@ -225,7 +225,7 @@ STAGES: tuple[Stage, ...] = (
         ),
         outputs=lambda config, paths: (paths.transfer_results,),
         target="transfer/results.json",
-        needs=("learn",),
+        needs=("expert", "task-only", "bc", "features", "learn"),  # a start_box scores the run's policies
         in_pipeline=False,
     ),
     Stage(

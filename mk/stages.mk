@@ -51,7 +51,7 @@ $(EVALUATE): $(P)/evaluate.toml $(EXPERT) $(TASK_ONLY) $(BC) $(FEATURES) $(LEARN
 ## transfer : train fresh agents on each method's reward and the true one, in [transfer] envs; not in run (minutes), redraws report
 transfer: $(TRANSFER) $(P)/report.toml $(EVALUATE) $(LEARN)
 	$(IRL) report --run-dir $(RUN)
-$(TRANSFER): $(P)/transfer.toml $(LEARN)
+$(TRANSFER): $(P)/transfer.toml $(EXPERT) $(TASK_ONLY) $(BC) $(FEATURES) $(LEARN)
 	$(IRL) transfer --run-dir $(RUN)
 
 ## peers    : train GAIL and AIRL (imitation, an optional extra) on the demonstrations and score them; not in run (minutes), redraws report

@@ -314,7 +314,21 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
     capsys.readouterr()
     assert main(["transfer", "--run-dir", str(run), "--set", "transfer.recovered=true"]) == 0  # the rest kept
     assert capsys.readouterr().err.count("finished earlier; reused") == 2  # the yardsticks
-    assert len(json.loads((run / "transfer/results.json").read_text())["agents"]) == 6
+    results = json.loads((run / "transfer/results.json").read_text())
+    assert len(results["agents"]) == 6
+    # The run's own policies, as they are, with the drawn starts (only where they can act: not in joints)
+    assert set(results["as_they_are"]) == {"PandaReach-v3"}
+    scored = results["as_they_are"]["PandaReach-v3"]
+    outputs = {f"{m}/{kind}" for m in ("max-margin", "projection") for kind in ("mixture", "closest")}
+    assert {"expert", "random", "bc"} | outputs <= set(scored)
+    assert scored["expert"]["success_rate"] >= 0.9  # the scripted expert reaches from any start
+    assert main(["report", "--run-dir", str(run)]) == 0
+    markdown = (run / "report/report.md").read_text()
+    drawn = "PandaReach-v3, starts drawn in [-0.08, -0.1, 0.12]-[0.12, 0.1, 0.28]"
+    assert f"| bc (as it is) | {drawn} | all |" in markdown
+    assert f"| max-margin/mixture (as it is) | {drawn} | all |" in markdown
+    assert f"| true reward -> fresh agent (yardstick) | {drawn} | all |" in markdown
+    assert "with starts drawn in the box, in PandaReach-v3, as they are: bc " in markdown
 
 
 def test_fine_tuned_transfer_starts_from_the_envs_task_only_agent(smoke_run, tmp_path, capsys):

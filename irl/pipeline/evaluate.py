@@ -40,18 +40,20 @@ def mixture_choice(config: Config, method: str, lam: np.ndarray) -> np.ndarray:
     return mixture_draw(lam, config.evaluate.episodes, rng)
 
 
-def mixture_of(components: Sequence[Episodes], choice: np.ndarray) -> Episodes:
+def mixture_of(components: Sequence[Episodes | None], choice: np.ndarray) -> Episodes:
     """The mixture's episodes from its components' own episodes on the same seeds, with no new rollout.
 
     A deterministic policy plays the same episode on the same seed, so episode e, played by component
-    ``choice[e]``, is that component's own; a component ``choice`` never names is not read.
+    ``choice[e]``, is that component's own; a component ``choice`` never names is not read (it may be None).
     """
-    first = components[int(choice[0])]
-    arrays = {name: np.empty_like(array) for name, array in first.arrays().items()}
+    arrays: dict[str, np.ndarray] = {}
     for j in np.unique(choice):
+        component = components[int(j)]
+        if component is None:
+            raise ValueError(f"component {j} plays episodes of the mixture and has none")
         rows = choice == j
-        for name, array in components[int(j)].arrays().items():
-            arrays[name][rows] = array[rows]
+        for name, array in component.arrays().items():
+            arrays.setdefault(name, np.empty_like(array))[rows] = array[rows]
     return Episodes(**arrays)
 
 
@@ -158,14 +160,21 @@ def _lineage_steps(history: HistoryRecord) -> dict[int, int]:
 
 
 def _score_method(
-    board: Scoreboard, runner: RolloutRunner, config: Config, paths: RunPaths, method: str, seeds: np.ndarray
+    board: Scoreboard,
+    runner: RolloutRunner,
+    config: Config,
+    paths: RunPaths,
+    method: str,
+    seeds: np.ndarray,
+    outputs_only: bool = False,
 ) -> None:
     """Every apprentice of ``method``, its mixture and its apprentice closest to mu_E.
 
     An apprentice that plays some of the mixture's episodes, or is the closest, plays the evaluation
     seeds (the mixture's episodes are its own); the others, whose scores only the per-iteration figures
     and the table's dagger rows show, are scored on the episodes their mu was estimated from
-    (``scored_on: "mu"``), unless :func:`rolls_out_every_apprentice`.
+    (``scored_on: "mu"``), unless :func:`rolls_out_every_apprentice`. With ``outputs_only`` (another env
+    than the loop's, whose mu episodes say nothing there) only the mixture and the closest are scored.
     """
     history = load_history(paths.history(method), method)
     mixture = history.mixture
@@ -178,6 +187,8 @@ def _score_method(
     rolled_out = {mixture.indices[j] for j in np.unique(choice)} | ({closest.index} if closest else set())
     lineage, played = _lineage_steps(history), {}
     for it in history.apprentices:
+        if outputs_only and it.index not in rolled_out:
+            continue
         if it.index in rolled_out or rolls_out_every_apprentice(config):
             played[it.index] = board.rollouts(runner, Saved(paths.apprentice_model(method, it.index)), seeds)
             scored_on = "evaluation"
@@ -195,7 +206,7 @@ def _score_method(
             t=it.t,
             scored_on=scored_on,
         )
-    episodes = mixture_of([played[i] for i in mixture.indices], choice)
+    episodes = mixture_of([played.get(i) for i in mixture.indices], choice)
     steps = sum(it.metrics.get("timesteps", 0) for it in history.apprentices)
     board.add(
         f"{method}/mixture",
@@ -211,6 +222,24 @@ def _score_method(
         board.add(
             f"{method}/closest", "closest", played[index], lineage[index], method=method, iteration=index
         )
+
+
+def score_as_they_are(config: Config, paths: RunPaths, runner: RolloutRunner, log: Log) -> dict[str, Any]:
+    """The run's policies, unchanged, in the env of ``runner`` (e.g. with starts the demonstrations never
+    had): expert, random, BC, the task-only agent, each method's mixture and closest apprentice, scored as
+    ``evaluate`` scores them (same seeds, mu distance to the demonstrations' mu_E)."""
+    run = config.run
+    seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
+    board = Scoreboard(config, np.asarray(load_expert_features(config, paths)["mu"]), log)
+    board.add("expert", "expert", runner.run(expert_policy(config, paths), seeds), 0)
+    board.add("random", "random", runner.run(Random((run.seed, Stream.EVALUATION)), seeds), 0)
+    board.add("bc", "bc", runner.run(Cloned(paths.bc_policy), seeds), 0)
+    if config.run_style.active:
+        board.add("task-only", "task-only", runner.run(Saved(paths.task_only_model), seeds), 0)
+    for method in config.irl.methods:
+        _score_method(board, runner, config, paths, method, seeds, outputs_only=True)
+    board.add_normalised_scores()
+    return board.scores
 
 
 def _stored_expert_episodes(paths: RunPaths, seeds: np.ndarray) -> Episodes | None:

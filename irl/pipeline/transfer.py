@@ -42,8 +42,8 @@ from common.records import write_record
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, transfer_seed
 from features import LinearReward
-from irl.config import Config
-from irl.pipeline.evaluate import true_task_scores
+from irl.config import JOINT_CONTROL_ENVS, Config
+from irl.pipeline.evaluate import score_as_they_are, true_task_scores
 from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
@@ -171,11 +171,17 @@ def _train_and_score(
 
 
 def check_start_box(config: Config) -> None:
-    """A [transfer] start_box the arm cannot reach in every env is a user error, before any training."""
+    """A [transfer] start_box the arm cannot reach in every env (or with no expert to play there) is a
+    user error, before any training."""
     from experts.envs import StartBox, unreachable_corner
 
     if not config.transfer.start_box:
         return
+    if config.demos.imported:
+        raise UserError(
+            "transfer.start_box scores the run's expert with other starts, and an imported dataset has no "
+            "expert to play; leave start_box = []"
+        )
     box = StartBox(*(tuple(corner) for corner in config.transfer.start_box))  # type: ignore[arg-type]
     for env_id in config.transfer.envs:
         problem = unreachable_corner(env_id, box)
@@ -196,9 +202,12 @@ def run_transfer(job: StageJob) -> None:
         m: transfer_weights(load_history(paths.history(m), m), cfg.reward) for m in methods if cfg.recovered
     }
     rewards[TRUE_REWARD_AGENT] = ([], true_weights(config)[0])  # the yardstick: w* of the true reward
-    agents = []
+    agents, as_they_are = [], {}
     for env_id in cfg.envs:  # one pool of rollout workers per env, for all its agents
         with rollout_runner(config, env_id=env_id, variant=env_variant(config, env_id)) as runner:
+            if cfg.start_box and env_id not in JOINT_CONTROL_ENVS:  # where the run's policies can act
+                log(f"transfer: the run's policies as they are in {env_id}, starts drawn in the box")
+                as_they_are[env_id] = score_as_they_are(config, paths, runner, log)
             for method, (indices, w) in rewards.items():
                 result = _train_and_score(config, paths, _Agent(method, w), runner, log)
                 agents.append({**result, "from_apprentices": indices})
@@ -218,6 +227,7 @@ def run_transfer(job: StageJob) -> None:
         joint_angles=cfg.joint_angles,
         start_box=cfg.start_box,
         fine_tune=cfg.fine_tune,
+        as_they_are=as_they_are,
     )
     write_record(paths.transfer_results, results)
     log(f"transfer: {len(agents)} agents -> {paths.transfer_results}")

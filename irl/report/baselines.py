@@ -100,13 +100,33 @@ def baseline_rows(
     if transfer is None:
         return rows
     for env in transfer.envs:
-        if env != env_id and "bc" in policies:
+        label = _env_label(transfer, env)
+        as_they_are = transfer.as_they_are.get(env, {})
+        for name in [n for n in (*names, *(f"{m}/closest" for m in methods)) if n in as_they_are]:
+            entry = as_they_are[name]
+            rows += _goal_rows(f"{name} (as it is)", label, entry, _cost(policies.get(name, entry)), style)
+        if env != env_id and "bc" in policies and "bc" not in as_they_are:
             rows.append(
-                ["bc", env, "all", BC_CANNOT_ACT if "Joints" in env else "not evaluated", *([""] * style), ""]
+                [
+                    "bc",
+                    label,
+                    "all",
+                    BC_CANNOT_ACT if "Joints" in env else "not evaluated",
+                    *([""] * style),
+                    "",
+                ]
             )
         for agent in (a for a in transfer.agents if a["env_id"] == env):
-            rows += _goal_rows(_agent_label(agent), env, agent, _agent_cost(agent), style)
+            rows += _goal_rows(_agent_label(agent), label, agent, _agent_cost(agent), style)
     return rows
+
+
+def _env_label(transfer: TransferResults, env: str) -> str:
+    """A transfer env's name, with its drawn starts where ``[transfer] start_box`` set them."""
+    if not transfer.start_box:
+        return env
+    low, high = transfer.start_box
+    return f"{env}, starts drawn in {low}-{high}"
 
 
 def baseline_finding(
@@ -164,6 +184,11 @@ def baseline_finding(
                 and a.get("start", "scratch") == start
             )
 
+        for env, scored in transfer.as_they_are.items():
+            kept = [n for n in ("bc", *(f"{m}/mixture" for m in methods)) if n in scored]
+            text += f"; with starts drawn in the box, in {env}, as they are: " + ", ".join(
+                f"{name} {rate(scored[name])}" for name in kept
+            )
         if part := agents(False):
             text += "; fresh agents trained from scratch on the recovered rewards: " + part
             if any("Joints" in env for env in transfer.envs):
