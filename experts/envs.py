@@ -233,7 +233,6 @@ class RandomStart(gym.Wrapper):
     def __init__(self, env: gym.Env, box: StartBox) -> None:
         super().__init__(env)
         self.box = box
-        self.start = np.zeros(3)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
         self.env.reset(seed=seed, options=options)
@@ -241,12 +240,12 @@ class RandomStart(gym.Wrapper):
         entropy = base.np_random.integers(2**31) if seed is None else seed  # type: ignore[attr-defined]
         rng = np.random.default_rng([int(entropy), _START_SALT])
         for _ in range(MAX_START_DRAWS):
-            self.start = rng.uniform(self.box.low, self.box.high)
-            if self.box.start_ok is None or bool(self.box.start_ok(self.start)):
+            start = rng.uniform(self.box.low, self.box.high)
+            if self.box.start_ok is None or bool(self.box.start_ok(start)):
                 break
         else:
             raise UserError(f"no start out of {MAX_START_DRAWS} draws is allowed by the style; widen the box")
-        place_end_effector(base, self.start)
+        place_end_effector(base, start)
         obs = base._get_obs()  # type: ignore[attr-defined]
         task = base.task  # type: ignore[attr-defined]
         return obs, {"is_success": task.is_success(obs["achieved_goal"], task.get_goal())}

@@ -90,6 +90,11 @@ def _parser() -> argparse.ArgumentParser:
         metavar="KEY=V1,V2",
         help="a config key's values, each a cell of seed folders (grid/KEY=V/seeds/SEED); repeat: a product",
     )
+    commands["sweep"].add_argument(
+        "--transfer",
+        action="store_true",
+        help="each seed also runs `irl transfer` (its agents seeded by the seed); the summary holds them",
+    )
     return parser
 
 
@@ -140,6 +145,7 @@ def run(args: argparse.Namespace) -> None:
                 overrides=args.overrides,
                 log=_log,
                 grid=grid,
+                transfer=args.transfer,
             )
         return None
     overrides = args.overrides + _shortcut_overrides(args)

@@ -271,15 +271,19 @@ def stage_files(stage: Stage, config: Config, paths: RunPaths, method: str | Non
     return StageFiles(tuple(dict.fromkeys(inputs)), outputs)
 
 
-def sweep_parts(methods: list[str]) -> list[list[str]]:
+def sweep_parts(methods: list[str], transfer: bool = False) -> list[list[str]]:
     """A seed's pipeline as groups of Ray tasks, each group after the one before: the stages before the
-    per-method stage in one task; that stage as one task per method (in parallel); the rest in one."""
+    per-method stage in one task; that stage as one task per method (in parallel); the rest in one (with
+    ``transfer``, the transfer stage before the report, which shows it)."""
     split = next(i for i, stage in enumerate(PIPELINE) if stage.per_method)
     per_method = PIPELINE[split].name
+    rest = [stage.name for stage in PIPELINE[split:]]
+    if transfer:
+        rest.insert(rest.index("report"), "transfer")
     return [
         [stage.name for stage in PIPELINE[:split]],
         [f"{per_method}:{m}" for m in methods],
-        [stage.name for stage in PIPELINE[split:]],
+        rest,
     ]
 
 

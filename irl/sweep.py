@@ -25,8 +25,9 @@ from irl.config import load_config
 from irl.grid import Cell, cell_dir, check_cells, grid_cells
 from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log
-from irl.pipeline.records import load_evaluation, load_expert_metrics
+from irl.pipeline.records import load_evaluation, load_expert_metrics, load_transfer_results
 from irl.pipeline.rundir import RunPaths
+from irl.pipeline.schemas import TransferResults
 from irl.runner import adopt_stage, load_run, prepare_run, run_stage, stage_status
 from irl.stages import sweep_parts
 
@@ -56,9 +57,10 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def seed_overrides(overrides: Sequence[str], seed: int) -> list[str]:
-    """The seed's config: the sweep's, with its own root seed and one rollout worker per task."""
-    return [*overrides, f"run.seed={seed}", "compute.workers=1"]
+def seed_overrides(overrides: Sequence[str], seed: int, transfer: bool = False) -> list[str]:
+    """The seed's config: the sweep's, with its own root seed and one rollout worker per task; with
+    ``transfer`` the transfer agents' root seed too, so each seed's agents learn from seeds of their own."""
+    return [*overrides, f"run.seed={seed}", "compute.workers=1", *([f"transfer.seed={seed}"] * transfer)]
 
 
 def seed_dir(run_dir: Path, seed: int) -> Path:
@@ -113,8 +115,9 @@ def run_seed_part(
     return result
 
 
-def _is_finished(config_path: Path, run_dir: Path, overrides: list[str]) -> bool:
-    """Every pipeline stage of the seed is up to date and its last task succeeded (read, not written)."""
+def _is_finished(config_path: Path, run_dir: Path, overrides: list[str], transfer: bool = False) -> bool:
+    """Every pipeline stage of the seed (and with ``transfer`` its transfer stage) is up to date and its
+    last task succeeded (read, not written)."""
     record = run_dir / SEED_RESULT
     if not record.is_file():
         return False
@@ -123,8 +126,9 @@ def _is_finished(config_path: Path, run_dir: Path, overrides: list[str]) -> bool
         done = read_json(record, "seed result", "sweep").get("status") == "done"
     except UserError:
         return False  # the task will meet the same problem and report it
-    states = stage_status(config, paths, pipeline_only=True)
-    return done and all(state == "up to date" for state in states.values())
+    states = stage_status(config, paths, pipeline_only=not transfer)
+    kept = {name: state for name, state in states.items() if name != "peers"}  # not a sweep's stage
+    return done and all(state == "up to date" for state in kept.values())
 
 
 def _check_reachable(address: str) -> None:
@@ -179,9 +183,11 @@ def run_sweep(
     grid: dict[str, list[str]] | None = None,
     task: Callable[..., dict[str, Any]] = run_seed_part,
     num_cpus: int | None = None,
+    transfer: bool = False,
 ) -> dict[str, Any]:
     """Run the pipeline of every unfinished seed (of every cell of ``grid``) on Ray, then write the
-    sweep's summary and report.
+    sweep's summary and report. With ``transfer`` each seed also runs ``irl transfer`` (its agents' root
+    seed the seed's own) and the summary holds its agents over seeds.
 
     ``task`` is the function each Ray task runs (:func:`run_seed_part`; tests wrap it to stop at a
     known point); ``num_cpus`` sizes a local cluster (default: the machine's cores).
@@ -189,9 +195,13 @@ def run_sweep(
     cells = grid_cells(grid or {})
     check_cells(config_path, overrides, cells)  # a config error: once, before any task
     methods = load_config(config_path, list(overrides)).irl.methods
-    jobs = {(cell, s): seed_overrides([*overrides, *cell.overrides], s) for cell in cells for s in seeds}
+    jobs = {
+        (cell, s): seed_overrides([*overrides, *cell.overrides], s, transfer) for cell in cells for s in seeds
+    }
     folder = {(cell, s): seed_dir(cell_dir(run_dir, cell), s) for cell, s in jobs}
-    pending = [job for job, extra in jobs.items() if not _is_finished(config_path, folder[job], extra)]
+    pending = [
+        job for job, extra in jobs.items() if not _is_finished(config_path, folder[job], extra, transfer)
+    ]
     for cell, seed in [job for job in jobs if job not in pending]:
         log(f"sweep: {_label(cell, seed)} is up to date")
     results: dict[Job, dict[str, Any]] = {}
@@ -199,7 +209,8 @@ def run_sweep(
         start = time.perf_counter()
         with ray_cluster(address, num_cpus) as ray:
             part = ray.remote(num_cpus=1, max_retries=0)(task)
-            waiting = _submit(part, str(config_path.resolve()), list(methods), cells, jobs, folder, pending)
+            parts = sweep_parts(list(methods), transfer)
+            waiting = _submit(part, str(config_path.resolve()), parts, cells, jobs, folder, pending)
             log(f"sweep: {len(pending)} seed(s) submitted to Ray ({ray.cluster_resources().get('CPU')} CPUs)")
             results = _collect(ray, waiting, folder, log)
         log(f"sweep: {len(pending)} seed(s) ran in {time.perf_counter() - start:.0f} s")
@@ -222,7 +233,7 @@ def run_sweep(
 def _submit(
     part: Any,
     config_file: str,
-    methods: list[str],
+    parts: list[list[str]],
     cells: list[Cell],
     jobs: dict[Job, list[str]],
     folder: dict[Job, Path],
@@ -231,7 +242,7 @@ def _submit(
     """Each pending seed's Ray tasks (:func:`irl.stages.sweep_parts`): its last task's ref, with the job and
     the refs of its earlier tasks. A cell other than the first takes that cell's expert, once it is made.
     Paths are absolute: a worker's working directory need not be the driver's."""
-    first, learns, last = sweep_parts(methods)
+    first, learns, last = parts
     waiting: dict[Any, tuple[Job, list[Any]]] = {}
     prepared: dict[Job, Any] = {}
     for cell, s in pending:  # the grid's first cell first
@@ -315,7 +326,27 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
     record["noise_floor"] = float(
         read_json(paths.expert_features, "expert features", "features")["noise_floor"]
     )
+    transfer = load_transfer_results(paths)
+    if transfer is not None:
+        record["transfer"] = _transfer_scores(transfer)
     return record
+
+
+def _transfer_scores(results: TransferResults) -> dict[str, dict[str, float]]:
+    """A seed's transfer agents, and its policies as they are under drawn starts, by "<who> in <env>"."""
+    scored = {
+        f"{'fine-tuned/' * (a.get('start', 'scratch') != 'scratch')}{a['method']} in {a['env_id']}": a
+        for a in results.agents
+    }
+    for env, policies in results.as_they_are.items():
+        scored |= {f"{name} (as it is) in {env}": entry for name, entry in policies.items()}
+    return {
+        who: {
+            "success_rate": entry["success_rate"],
+            **({"violation_rate": entry["style"]["violation_rate"]} if "style" in entry else {}),
+        }
+        for who, entry in scored.items()
+    }
 
 
 #: What is compared over seeds, per policy; the style's violation rate only in style runs (else None).
@@ -363,6 +394,19 @@ def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]
         },
         "env_steps": over([r["env_steps"] for r in done.values()]),
         "noise_floor": over([r["noise_floor"] for r in done.values()]),
+        "transfer": {
+            who: {
+                metric: over(
+                    [
+                        r["transfer"][who][metric]
+                        for r in done.values()
+                        if metric in r.get("transfer", {}).get(who, {})
+                    ]
+                )
+                for metric in ("success_rate", "violation_rate")
+            }
+            for who in sorted({w for r in done.values() for w in r.get("transfer", {})})
+        },
         "wall_s": over([r["wall_s"] for r in done.values()]),
         "per_seed": {str(s): r for s, r in records.items()},
     }

@@ -151,3 +151,34 @@ def test_a_killed_sweep_reruns_only_the_missing_seeds(tmp_path, capsys):
     assert "seed 0 is up to date" in err and "1 seed(s) submitted" in err and "seed 1 done" in err
     assert {p: p.stat().st_mtime_ns for p in finished} == finished  # seed 0 was not touched
     assert json.loads((run / "sweep/summary.json").read_text())["finished"] == 2
+
+
+@pytest.mark.slow
+def test_a_sweep_with_transfer_seeds_each_seeds_agents_and_summarises_them(swept, tmp_path, capsys):
+    import shutil
+
+    run = tmp_path / "sweep"
+    shutil.copytree(swept, run)  # its pipelines are done: the sweep adds the transfer stage alone
+    tiny = ["--set", "transfer.timesteps=120", "--set", 'transfer.envs=["PandaReach-v3"]']
+    args = ["sweep", "--config", SMOKE, "--run-dir", str(run), "--seeds", "0-1", "--transfer", *tiny]
+    learned = {path: path.stat().st_mtime_ns for path in run.glob("seeds/[01]/irl/*/history.json")}
+    assert main(args) == 0
+    assert {path: path.stat().st_mtime_ns for path in learned} == learned  # no stage before it reran
+    seeds = []
+    for seed in (0, 1):
+        results = json.loads((run / f"seeds/{seed}/transfer/results.json").read_text())
+        assert {a["method"] for a in results["agents"]} == {"max-margin", "projection", "true-reward"}
+        seeds.append({a["method"]: a["seed"] for a in results["agents"]})
+        assert (
+            "true reward -> fresh agent (yardstick)" in (run / f"seeds/{seed}/report/report.md").read_text()
+        )
+    assert seeds[0]["true-reward"] != seeds[1]["true-reward"]  # each seed's agents learn from their own seeds
+    summary = json.loads((run / "sweep/summary.json").read_text())
+    yardstick = summary["transfer"]["true-reward in PandaReach-v3"]["success_rate"]
+    assert yardstick["n"] == 2 and len(yardstick["values"]) == 2
+    html = (run / "sweep/report/index.html").read_text()
+    assert "Transfer over seeds" in html and "fresh agents in PandaReach-v3: " in html
+    capsys.readouterr()
+    assert main(args) == 0  # nothing left to do: every seed's transfer is up to date
+    err = capsys.readouterr().err
+    assert err.count("is up to date") == 2 and "submitted" not in err

@@ -20,7 +20,7 @@ METRICS = {
 
 def _metrics(summary: dict[str, Any]) -> dict[str, str]:
     """The metrics some policy has over seeds (no style column without a style)."""
-    return {m: label for m, label in METRICS.items() if any(p[m] for p in summary["policies"].values())}
+    return {m: label for m, label in METRICS.items() if any(p.get(m) for p in summary["policies"].values())}
 
 
 def _cell(stats: dict[str, Any] | None, key: str, digits: int = 3) -> str:
@@ -58,7 +58,7 @@ def _stats_table(summary: dict[str, Any]) -> str:
     metrics = _metrics(summary)
     rows = "".join(
         f"<tr><td>{esc(name)}</td>"
-        + "".join(f"<td>{_cell(stats[m], k)}</td>" for m in metrics for k in ("mean", "iqm"))
+        + "".join(f"<td>{_cell(stats.get(m), k)}</td>" for m in metrics for k in ("mean", "iqm"))
         + "</tr>"
         for name, stats in summary["policies"].items()
     )
@@ -94,12 +94,80 @@ mean and the interquartile mean (IQM, <code>trim_mean(x, 0.25)</code>), each wit
 interval over seeds. Success is each seed's true-task success rate on its evaluation episodes.</p>
 {_stats_table(summary)}
 <h2>Methods</h2><ul>{methods}</ul>
+{_transfer_section(summary)}
 <p>Env steps per seed (expert and apprentices): {_cell(summary["env_steps"], "mean", 0)}; wall seconds per
 seed: {_cell(summary["wall_s"], "mean", 1)} (means with 95% CI).</p>
 <h2>Failed seeds</h2><ul>{failed}</ul>
 <h2>Every seed</h2><img alt="scores per seed" src="data:image/png;base64,{image}">
 </body></html>
 """,
+    )
+
+
+#: A yardstick (the learner on the true reward) whose IQM success over seeds is below this leaves its
+#: condition learner-limited: the recovered rewards' agents there measure the learner, not the reward.
+YARDSTICK_WORKS = 0.9
+
+
+def transfer_findings(transfer: dict[str, Any]) -> list[str]:
+    """One sentence per condition (env, fresh or fine-tuned): learner-limited where its yardstick fails,
+    else where each recovered reward's agent lies against the yardstick (IQM intervals apart or not)."""
+    sentences = []
+    conditions = sorted({who.split(" in ", 1)[1] for who in transfer})
+    for env in conditions:
+        for start, prefix in (("fresh", ""), ("fine-tuned", "fine-tuned/")):
+            yardstick = transfer.get(f"{prefix}true-reward in {env}", {}).get("success_rate")
+            if yardstick is None:
+                continue
+            label = f"{start} agents in {env}"
+            if yardstick["iqm"] < YARDSTICK_WORKS:
+                sentences.append(
+                    f"{label}: learner-limited (the yardstick's IQM success {_cell(yardstick, 'iqm')} is "
+                    f"below {YARDSTICK_WORKS:g}); the recovered rewards' agents there are not read as "
+                    "their failure."
+                )
+                continue
+            verdicts = []
+            for who, stats in transfer.items():
+                method, _, where = who.partition(" in ")
+                if where != env or not method.startswith(prefix) or "(as it is)" in method:
+                    continue
+                method = method.removeprefix(prefix)
+                if method in ("true-reward", "task-only") or "/" in method:
+                    continue
+                sign = _apart(stats.get("success_rate"), yardstick)
+                verdict = {1: "above", -1: "below", 0: "not apart from"}[sign]
+                verdicts.append(f"{method} {_cell(stats.get('success_rate'), 'iqm')} is {verdict} it")
+            said = "; ".join(verdicts) or "no recovered reward trained"
+            sentences.append(f"{label}: the yardstick reaches {_cell(yardstick, 'iqm')}; {said}.")
+        bc = transfer.get(f"bc (as it is) in {env}", {}).get("success_rate")
+        mixtures = {
+            who.split(" (as it is)")[0]: stats.get("success_rate")
+            for who, stats in transfer.items()
+            if who.endswith(f"/mixture (as it is) in {env}")
+        }
+        if bc is not None and mixtures:
+            verdicts = [
+                f"{name} {_cell(stats, 'iqm')} is "
+                + {1: "above", -1: "below", 0: "not apart from"}[_apart(stats, bc)]
+                + " it"
+                for name, stats in mixtures.items()
+            ]
+            sentences.append(f"as they are in {env}: BC {_cell(bc, 'iqm')}; " + "; ".join(verdicts) + ".")
+    return sentences
+
+
+def _transfer_section(summary: dict[str, Any]) -> str:
+    """The transfer agents over seeds (``irl sweep --transfer``): a table and one sentence per condition."""
+    transfer = summary.get("transfer")
+    if not transfer:
+        return ""
+    esc = html.escape
+    findings = "".join(f"<li>{esc(sentence)}</li>" for sentence in transfer_findings(transfer))
+    return (
+        "<h2>Transfer over seeds</h2><p>Each seed's `irl transfer`: every recovered reward's agent (fresh, "
+        "and fine-tuned from the env's task-only agent), the yardstick on the true reward and, under a start "
+        f"box, the run's policies as they are.</p>{_stats_table({'policies': transfer})}<ul>{findings}</ul>"
     )
 
 
