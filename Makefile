@@ -58,10 +58,10 @@ run: $(PARAMS)
 status: | $(INSTALLED)
 	@$(IRL) status --run-dir $(RUN)
 
-## sweep    : one pipeline per seed of SEEDS as Ray tasks -> RUN/seeds/<seed>/, RUN/sweep/
+## sweep    : one pipeline per seed of SEEDS as Ray tasks -> RUN/seeds/<seed>/, RUN/sweep/ (WITH_TRANSFER=1: each seed's transfer too)
 SEEDS ?= 0-4
 sweep: | $(INSTALLED)
-	$(IRL) sweep --config $(CONFIG) --run-dir $(RUN) --seeds $(SEEDS)
+	$(IRL) sweep --config $(CONFIG) --run-dir $(RUN) --seeds $(SEEDS)$(if $(WITH_TRANSFER), --transfer)
 
 ## curve    : the demonstration curve: SEEDS x N demonstrations -> RUN/grid/demos.episodes=<n>/, RUN/sweep/
 N ?= 1,2,5,10,100

@@ -164,6 +164,25 @@ class FlatInputSB3Policy(SB3Policy):
         return self._act(torch.as_tensor(policy_inputs(obs)))
 
 
+class NearestDemoReplay:
+    """Copies actions without reading the state: at the first step of an episode it picks the
+    demonstration whose goal is nearest the episode's, then plays that demonstration's actions step by
+    step. Where the demonstrations' motions cover what a goal needs it reaches; where a goal needs
+    another motion (a detour on the zone's other side) it shows how copying breaks."""
+
+    def __init__(self, goals: np.ndarray, actions: np.ndarray) -> None:
+        self.goals, self.actions = goals, actions  # (m, 3) and (m, T, action_dim)
+        self.step, self.picked = 0, np.zeros(0, dtype=np.int64)
+
+    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        if self.step % self.actions.shape[1] == 0:  # a new episode: every env of a chunk starts together
+            distance = np.linalg.norm(obs["desired_goal"][:, None] - self.goals[None], axis=-1)
+            self.picked = np.argmin(distance, axis=1)
+        action = self.actions[self.picked, self.step % self.actions.shape[1]]
+        self.step += 1
+        return action.astype(np.float32)
+
+
 # Picklable recipes for policies, so worker processes can build their own copy. ``build(chunk)`` is
 # called once per chunk of episodes; a random policy draws from a generator seeded by the chunk, so
 # results do not depend on how many processes share the work.
@@ -222,7 +241,22 @@ class Generator:
         return _cached_generator(self.path, file_digest(self.path))
 
 
-PolicySpec = Scripted | Random | Saved | Cloned | Generator
+@dataclass(frozen=True)
+class NearestDemo:
+    """:class:`NearestDemoReplay` of the demonstrations in ``path`` (``demos.npz``)."""
+
+    path: Path
+    env_id: str
+    horizon: int
+
+    def build(self, chunk: int, like: Any = None) -> Policy:
+        from experts.demos import load_demos
+
+        demos = load_demos(self.path, env_id=self.env_id, horizon=self.horizon)
+        return NearestDemoReplay(demos.desired_goal[:, 0], demos.action)
+
+
+PolicySpec = Scripted | Random | Saved | Cloned | Generator | NearestDemo
 
 
 def behaviour_digest(path: Path) -> str | None:

@@ -6,7 +6,7 @@ from irl.config import Config, apply_override, load_config
 from tests.conftest import CONFIGS
 
 
-@pytest.mark.parametrize("name", ["reach.toml", "reach_shift.toml", "smoke.toml"])
+@pytest.mark.parametrize("name", sorted(p.name for p in CONFIGS.glob("*.toml")))
 def test_shipped_configs_are_valid(name):
     config = load_config(CONFIGS / name)
     assert config.run.horizon == 50 and config.run.env_id == "PandaReach-v3"

@@ -39,3 +39,24 @@ def test_demonstrations_draw_only_region_goals_and_evaluation_splits_seen_from_u
     assert split["seen"]["episodes"] == inside.sum() and split["unseen"]["episodes"] == (~inside).sum()
     assert 0 < inside.sum() < 40
     assert "goals" not in true_task_scores(load_config(CONFIGS / "reach.toml"), everywhere)  # no region
+
+
+def test_nearest_demonstration_replay_plays_back_the_nearest_goals_actions(tmp_path):
+    """On a demonstration's own reset seed the replay is that demonstration again (the simulator is
+    deterministic); elsewhere it plays the actions of the demonstration whose goal is nearest."""
+    from experts.demos import save_demos
+    from experts.policies import NearestDemo, NearestDemoReplay
+
+    with RolloutRunner("PandaReach-v3", 10, n_envs=3) as runner:
+        demos = runner.run(Scripted(), episode_seeds(Stream.DEMOS, 0, 5))
+        path = tmp_path / "demos.npz"
+        save_demos(path, demos, env_id="PandaReach-v3", seed=0)
+        again = runner.run(NearestDemo(path, "PandaReach-v3", 10), demos.seeds)
+        np.testing.assert_allclose(again.action, demos.action, atol=1e-6)
+        np.testing.assert_allclose(again.achieved_goal, demos.achieved_goal, atol=1e-5)
+    goals, actions = demos.desired_goal[:, 0], demos.action
+    replay = NearestDemoReplay(goals, actions)
+    obs = {"desired_goal": goals[[3, 1]] + 0.001}
+    for t in range(10):  # one episode: the same two demonstrations all along
+        np.testing.assert_array_equal(replay(obs), actions[[3, 1], t])
+    np.testing.assert_array_equal(replay({"desired_goal": goals[[0, 0]]}), actions[[0, 0], 0])  # the next

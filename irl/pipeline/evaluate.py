@@ -11,7 +11,7 @@ from common.files import read_json, write_npz
 from common.records import write_record
 from experts.demos import load_demos
 from experts.episodes import Episodes, load_episodes
-from experts.policies import Cloned, Random, Saved, behaviour_digest
+from experts.policies import Cloned, NearestDemo, Random, Saved, behaviour_digest
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, stream_rng
 from features import estimate_feature_expectations
@@ -254,7 +254,9 @@ def _stored_expert_episodes(paths: RunPaths, seeds: np.ndarray) -> Episodes | No
 
 
 def run_evaluate(job: StageJob) -> None:
-    """Score expert, random, every apprentice and each mixture into ``evaluation.json``."""
+    """Score expert, random, BC, the task-only agent, every apprentice, each mixture and closest apprentice
+    into ``evaluation.json``; under a [demos] goal_region also the nearest-demonstration replay
+    (:class:`experts.policies.NearestDemoReplay`), the measure of how much the shift asks of a copier."""
     config, paths, log = job.config, job.paths, job.log
     methods = list(config.irl.methods)
     start = time.perf_counter()
@@ -277,6 +279,9 @@ def run_evaluate(job: StageJob) -> None:
         board.add("random", "random", runner.run(Random((run.seed, Stream.EVALUATION)), seeds), 0)
         cost = {"train_epochs": bc["epochs"], "train_wall_s": bc["wall_s"]}  # no env step: a regression
         board.add("bc", "bc", runner.run(Cloned(paths.bc_policy), seeds), 0, **cost)
+        if config.demo_region is not None:  # a goal shift: what copying the nearest motion does off it
+            replay = NearestDemo(paths.demos, run.env_id, run.horizon)
+            board.add("replay", "replay", runner.run(replay, seeds), 0)
         if config.run_style.active:
             task_only = read_json(paths.task_only_metrics, "task-only metrics", "task-only")
             episodes = runner.run(Saved(paths.task_only_model), seeds)

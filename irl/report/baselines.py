@@ -52,6 +52,8 @@ def _goal_rows(label: str, env: str, entry: dict[str, Any], cost: str, style: bo
 
 
 def _cost(entry: dict[str, Any]) -> str:
+    if entry.get("kind") == "replay":
+        return "no training: the nearest-goal demonstration's actions"
     if entry.get("kind") == "bc":
         return f"no env step ({entry['train_epochs']} epochs, {entry['train_wall_s']:.1f} s)"
     return f"{entry['train_env_steps']} env steps"
@@ -89,7 +91,7 @@ def baseline_rows(
     transferred agent."""
     style = evaluation.style_run
     policies = evaluation.policies
-    names = ["expert", "bc", "task-only", *(f"{m}/mixture" for m in methods)]
+    names = ["expert", "bc", "replay", "task-only", *(f"{m}/mixture" for m in methods)]
     rows = []
     for name in names:
         if name in policies:
