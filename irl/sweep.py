@@ -26,7 +26,7 @@ from irl.grid import Cell, cell_dir, check_cells, grid_cells
 from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log
 from irl.pipeline.records import load_evaluation, load_expert_metrics, load_transfer_results
-from irl.pipeline.rundir import RunPaths
+from irl.pipeline.rundir import SCRATCH, RunPaths, transfer_agent_name
 from irl.pipeline.schemas import TransferResults
 from irl.runner import adopt_stage, load_run, prepare_run, run_stage, stage_status
 from irl.stages import sweep_parts
@@ -335,7 +335,7 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
 def _transfer_scores(results: TransferResults) -> dict[str, dict[str, float]]:
     """A seed's transfer agents, and its policies as they are under drawn starts, by "<who> in <env>"."""
     scored = {
-        f"{'fine-tuned/' * (a.get('start', 'scratch') != 'scratch')}{a['method']} in {a['env_id']}": a
+        f"{transfer_agent_name(a['method'], a.get('start', SCRATCH))} in {a['env_id']}": a
         for a in results.agents
     }
     for env, policies in results.as_they_are.items():

@@ -15,6 +15,13 @@ MU_EPISODES = "mu_episodes.npz"
 TRUE_REWARD_AGENT = "true-reward"
 #: The transfer agent trained on an env's own task reward, the start of every fine-tune there.
 TASK_ONLY_AGENT = "task-only"
+#: Where a transfer agent starts: from scratch, or from its env's task-only agent (a fine-tune).
+SCRATCH, FINE_TUNED = "scratch", "task-only"
+
+
+def transfer_agent_name(method: str, start: str = SCRATCH) -> str:
+    """A transfer agent's name: its folder under ``transfer/``, its seed's label, its row in a sweep."""
+    return method if start == SCRATCH else f"fine-tuned/{method}"
 
 
 @dataclass(frozen=True)

@@ -47,17 +47,20 @@ from irl.pipeline.evaluate import score_as_they_are, true_task_scores
 from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
-from irl.pipeline.rundir import TASK_ONLY_AGENT, TRUE_REWARD_AGENT, RunPaths
+from irl.pipeline.rundir import (
+    FINE_TUNED,
+    SCRATCH,
+    TASK_ONLY_AGENT,
+    TRUE_REWARD_AGENT,
+    RunPaths,
+    transfer_agent_name,
+)
 from irl.pipeline.schemas import TransferResults
 from irl.pipeline.wiring import agent_settings, env_variant, feature_map_of, rollout_runner, true_weights
 
 #: [transfer] keys added after the first agents were kept, with the values those agents were made with:
 #: a key at that value is left out of the agent's digest, so those agents stay reusable.
 _LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": []}
-
-
-#: Where an agent starts: from scratch, or from the env's task-only agent (a fine-tune).
-SCRATCH, FINE_TUNED = "scratch", "task-only"
 
 
 @dataclass(frozen=True)
@@ -70,8 +73,7 @@ class _Agent:
 
     @property
     def name(self) -> str:
-        """Its folder under ``transfer/`` and the label of its seed."""
-        return self.method if self.start == SCRATCH else f"fine-tuned/{self.method}"
+        return transfer_agent_name(self.method, self.start)
 
 
 def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | None) -> str:
@@ -173,7 +175,7 @@ def _train_and_score(
 def check_start_box(config: Config) -> None:
     """A [transfer] start_box the arm cannot reach in every env (or with no expert to play there) is a
     user error, before any training."""
-    from experts.envs import StartBox, unreachable_corner
+    from experts.envs import unreachable_corner
 
     if not config.transfer.start_box:
         return
@@ -182,8 +184,9 @@ def check_start_box(config: Config) -> None:
             "transfer.start_box scores the run's expert with other starts, and an imported dataset has no "
             "expert to play; leave start_box = []"
         )
-    box = StartBox(*(tuple(corner) for corner in config.transfer.start_box))  # type: ignore[arg-type]
     for env_id in config.transfer.envs:
+        box = env_variant(config, env_id).starts
+        assert box is not None
         problem = unreachable_corner(env_id, box)
         if problem is not None:
             raise UserError(f"transfer.start_box = {config.transfer.start_box}: {problem}; shrink the box")

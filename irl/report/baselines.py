@@ -5,7 +5,7 @@ yardstick."""
 
 from typing import Any
 
-from irl.pipeline.rundir import TASK_ONLY_AGENT, TRUE_REWARD_AGENT
+from irl.pipeline.rundir import FINE_TUNED, SCRATCH, TASK_ONLY_AGENT, TRUE_REWARD_AGENT
 from irl.pipeline.schemas import EvaluationRecord, PeerResults, TransferResults
 
 BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this env takes 7 joint-angle steps"
@@ -15,8 +15,12 @@ BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this en
 PEER_LABELS = {"gail": "GAIL (imitation)", "airl": "AIRL (imitation)"}
 
 
+def _fine_tuned(agent: dict[str, Any]) -> bool:
+    return agent.get("start", SCRATCH) != SCRATCH  # records before fine-tuning existed have no start
+
+
 def _agent_label(agent: dict[str, Any]) -> str:
-    method, tuned = agent["method"], agent.get("start", "scratch") != "scratch"
+    method, tuned = agent["method"], _fine_tuned(agent)
     if method == TASK_ONLY_AGENT:
         return "task reward -> fresh agent (task-only, the fine-tunes' start)"
     target = "task-only agent fine-tuned" if tuned else "fresh agent"
@@ -26,7 +30,7 @@ def _agent_label(agent: dict[str, Any]) -> str:
 
 
 def _agent_cost(agent: dict[str, Any]) -> str:
-    more = " more" if agent.get("start", "scratch") != "scratch" else ""
+    more = " more" if _fine_tuned(agent) else ""
     return f"{agent['timesteps']} env steps{more}"
 
 
@@ -175,7 +179,7 @@ def baseline_finding(
                 text += f"; {lead}: {part}"
     if transfer is not None:
 
-        def agents(true_reward: bool, start: str = "scratch") -> str:
+        def agents(true_reward: bool, start: str = SCRATCH) -> str:
             return ", ".join(
                 ("" if true_reward else f"{a['method']} ")
                 + f"in {a['env_id']} {rate(a)}"
@@ -183,7 +187,7 @@ def baseline_finding(
                 for a in transfer.agents
                 if (a["method"] == TRUE_REWARD_AGENT) == true_reward
                 and a["method"] != TASK_ONLY_AGENT
-                and a.get("start", "scratch") == start
+                and a.get("start", SCRATCH) == start
             )
 
         for env, scored in transfer.as_they_are.items():
@@ -202,5 +206,5 @@ def baseline_finding(
                 f"in {a['env_id']} {rate(a)}" for a in transfer.agents if a["method"] == TASK_ONLY_AGENT
             )
             text += f"; each env's task-only agent ({sources}) fine-tuned on the recovered rewards: "
-            text += agents(False, "task-only") + ", on the true reward: " + agents(True, "task-only")
+            text += agents(False, FINE_TUNED) + ", on the true reward: " + agents(True, FINE_TUNED)
     return text + "."
