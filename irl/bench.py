@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
+from common.errors import UserError
 from common.files import read_json, write_json
 from experts.ceiling import plain_step_ms
 from experts.envs import make_base_env, make_env
@@ -381,6 +382,8 @@ def run_bench(run_dir: Path, quick: bool, out: Path, log: Log) -> dict[str, Any]
         else:
             config, paths = prepare_run(run_dir, None, [])
         require(paths.expert_features, "features")
+        if not config.irl.methods:
+            raise UserError(f"{run_dir} has no IRL method ([irl] methods = []); bench a run that has one")
         method = config.irl.methods[0]
         results = {
             "mode": "quick" if quick else "full",

@@ -210,9 +210,9 @@ class IrlConfig:
 
     methods: list[str] = _spec(
         list(METHODS),
-        "a non-empty list of " + ", ".join(METHODS),
-        lambda v: bool(v) and all(m in METHODS for m in v) and len(set(v)) == len(v),
-        "IRL methods the pipeline runs",
+        "a list of " + ", ".join(METHODS) + ", each once",
+        lambda v: all(m in METHODS for m in v) and len(set(v)) == len(v),
+        "IRL methods the pipeline runs (empty: the baselines alone, e.g. more seeds of BC for a curve)",
     )
     epsilon: float = _positive(0.02, "stop when the margin t <= epsilon")
     noise_floor_factor: float = _non_negative(

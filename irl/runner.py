@@ -80,6 +80,9 @@ def run_stage(
     """
     stage = BY_NAME[name]
     check_needs(stage, config, paths)
+    if stage.per_method and not config.irl.methods:
+        log(f"{name}: no IRL method in [irl] methods (the baselines alone); nothing to do")
+        return
     stale: list[str | None] = []
     for method in _methods(stage, config, methods):
         stamp = _stamp(stage, config, paths, method)

@@ -305,7 +305,8 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
     paths = RunPaths(folder)
     evaluation = load_evaluation(paths.evaluation)
     expert = load_expert_metrics(paths)
-    summary = read_json(paths.irl_summary, "IRL summary", "learn")
+    no_irl = not load_config(paths.config, []).irl.methods  # the baselines alone: no learn stage ran
+    summary = {} if no_irl else read_json(paths.irl_summary, "IRL summary", "learn")
     record["policies"] = {
         name: {
             **{k: entry[k] for k in ("success_rate", "normalised_mean_return")},

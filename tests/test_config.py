@@ -28,6 +28,7 @@ def test_defaults_round_trip_through_toml(write_config):
         ("[irl]\nepsilon = 0", "irl.epsilon = 0.0 is invalid"),
         ("[apprentice]\nstop_gap = -0.1", "apprentice.stop_gap = -0.1 is invalid; expected a number >= 0"),
         ("[irl]\nmethods = ['maxent']", "irl.methods = ['maxent'] is invalid"),
+        ("[irl]\nmethods = ['mwal', 'mwal']", "irl.methods = ['mwal', 'mwal'] is invalid"),
         ("[features]\nmap = 'xyz'", "features.map = 'xyz' is invalid; expected one of reach_rbf"),
         ("[expert]\ntimesteps = 'lots'", "expert.timesteps = 'lots' has the wrong type"),
         ("[expert]\ntimesteps = 1.5", "has the wrong type"),
@@ -60,6 +61,7 @@ def test_overrides_parse_toml_or_bare_words(write_config):
         write_config(""), ["expert.algo=ddpg", "demos.episodes=7", "irl.methods=['projection']"]
     )
     assert (config.expert.algo, config.demos.episodes, config.irl.methods) == ("ddpg", 7, ["projection"])
+    assert load_config(write_config(""), ["irl.methods=[]"]).irl.methods == []  # the baselines alone
     with pytest.raises(UserError, match="section.key=value"):
         apply_override({}, "episodes=3")
 

@@ -2,6 +2,7 @@
 the learned-versus-true reward measures, and bad style configs."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -247,6 +248,30 @@ def test_a_style_report_has_style_columns_figures_and_the_finding(style_run):
         "reward_max-margin.png",
     ):
         assert (style_run / "report" / figure).stat().st_size > 1000
+
+
+def test_a_run_without_irl_methods_scores_the_baselines_as_a_full_run_does(style_run, tmp_path, capsys):
+    """`irl.methods = []`: expert, random, BC and task-only scored exactly as beside the IRL methods
+    (so a curve may give BC more seeds), the loop's figures of an earlier report removed, the sweep's
+    summary of such a seed without methods."""
+    from irl.sweep import summarise_seeds
+    from tests.conftest import CONFIGS
+
+    run = tmp_path / "run"
+    shutil.copytree(style_run, run)
+    argv = ["pipeline", "--config", str(CONFIGS / "smoke_avoid.toml"), "--run-dir", str(run)]
+    assert main([*argv, "--set", "irl.methods=[]"]) == 0
+    assert "learn: no IRL method in [irl] methods" in capsys.readouterr().err
+    full = json.loads((style_run / "evaluation.json").read_text())["policies"]
+    alone = json.loads((run / "evaluation.json").read_text())["policies"]
+    assert set(alone) == {"expert", "random", "bc", "task-only"}
+    assert all(alone[name] == full[name] for name in alone)
+    report = (run / "report" / "report.md").read_text()
+    assert "No IRL method in this run" in report and "IRL mixtures" not in report
+    assert sorted(p.name for p in (run / "report").glob("*.png")) == ["paths.png", "reward_true.png"]
+    summary = summarise_seeds({0: run}, {0: {"status": "done", "wall_s": 1.0}})
+    assert summary["finished"] == 1 and summary["methods"] == {}
+    assert set(summary["policies"]) == {"expert", "random", "task-only", "bc"}
 
 
 def test_an_impossible_goal_filter_is_a_user_error():

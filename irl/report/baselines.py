@@ -158,7 +158,9 @@ def baseline_finding(
         f"{m} {rate(policies[f'{m}/mixture'])}" for m in methods if f"{m}/mixture" in policies
     )
     measure = "Success / style violation" if "style" in policies["bc"] else "Success"
-    text = f"{measure} in {env_id}: behaviour cloning {rate(policies['bc'])}, the IRL mixtures {mixtures}"
+    text = f"{measure} in {env_id}: behaviour cloning {rate(policies['bc'])}"
+    if mixtures:
+        text += f", the IRL mixtures {mixtures}"
     if "unseen" in policies["bc"].get("goals", {}):
         text += f"; on unseen goals BC {rate(policies['bc']['goals']['unseen'])}"
     if peers is not None and peers.agents:

@@ -140,7 +140,8 @@ def style_finding(evaluation: EvaluationRecord, methods: list[str]) -> str | Non
     )
     return (
         f"The task-only agent {broken} in {rate('task-only')} of episodes "
-        f"(success {policies['task-only']['success_rate']:.2f}), the expert in {rate('expert')}, {mixtures}."
+        f"(success {policies['task-only']['success_rate']:.2f}), the expert in {rate('expert')}"
+        f"{', ' + mixtures if mixtures else ''}."
     )
 
 
@@ -167,6 +168,8 @@ BOUNDS_NOTE = (
 
 def summary_lines(histories: dict[str, HistoryRecord]) -> list[str]:
     """One line per method: why it stopped, the final margin, the mixture and what it cost."""
+    if not histories:
+        return ["No IRL method in this run ([irl] methods = []): the baselines alone."]
     lines = []
     for method, h in histories.items():
         mix = h.mixture

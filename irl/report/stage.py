@@ -1,13 +1,16 @@
 """The report stage: tables and figures built only from the run's files, never by retraining."""
 
+from pathlib import Path
+
 import numpy as np
 
 from common.files import write_text
 from features.maps import REACH_THRESHOLD
+from features.styles import Style
 from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import load_evaluation, load_peer_results, load_transfer_results
-from irl.pipeline.schemas import HistoryRecord
+from irl.pipeline.schemas import EvaluationRecord, HistoryRecord
 from irl.pipeline.wiring import feature_map_of, true_weights
 from irl.report.baselines import baseline_columns, baseline_finding, baseline_rows
 from irl.report.clips import write_clips
@@ -40,23 +43,9 @@ def run_report(job: StageJob) -> None:
     out = paths.report_dir
     evaluation = load_evaluation(paths.evaluation)
     histories = {m: load_history(paths.history(m), m) for m in methods}
-    figures = {
-        "margins.png": "Margin t per iteration, every method, with the Monte-Carlo noise floor of mu_E",
-        "distance_success.png": "||mu_i - mu_E|| and true success per iteration",
-        "weights.png": "Learned reward weights w per iteration, by feature component",
-        "mu_components.png": "mu_E against each method's mixture, per feature component",
-        "paths.png": "End-effector paths of the expert and the chosen apprentices",
-    }
     style = config.run_style
-    if style.active:
-        figures["style.png"] = f"Style ({style.name}) violations and true success of each apprentice"
-        figures["reward_vs_true.png"] = "The learned reward against the true one (w*): cosine and EPIC"
-        plot_style_per_iteration(histories, evaluation, out / "style.png")
-        plot_reward_vs_true(histories, out / "reward_vs_true.png")
-    plot_margins(histories, out / "margins.png")
-    plot_distance_and_success(histories, evaluation, out / "distance_success.png")
-    plot_weights(histories, out / "weights.png")
-    plot_mu_components(histories, evaluation, out / "mu_components.png")
+    figures = draw_loop_figures(histories, evaluation, style, out) if methods else {}
+    figures["paths.png"] = "End-effector paths of the expert and the chosen apprentices"
     shown = chosen_policies(histories)
     if style.active:
         shown.insert(1, "task-only")
@@ -89,10 +78,33 @@ def run_report(job: StageJob) -> None:
             rows, summary, figures, config_text, libraries, evaluation, out, finding, baselines, clips
         ),
     )
-    for stale in [*out.glob("clip_*.gif"), *out.glob("reward_*.png")]:
+    for stale in [*out.glob("clip_*.gif"), *out.glob("*.png")]:
         if stale.name not in figures and stale.name not in clips:  # from an earlier report of other settings
             stale.unlink()
     log(f"report: {out / 'index.html'}")
+
+
+def draw_loop_figures(
+    histories: dict[str, HistoryRecord], evaluation: EvaluationRecord, style: Style, out: Path
+) -> dict[str, str]:
+    """The IRL loop's figures (margins, distances, weights, mu components; in a style run the style and
+    the reward against w* per iteration): file name -> title."""
+    figures = {
+        "margins.png": "Margin t per iteration, every method, with the Monte-Carlo noise floor of mu_E",
+        "distance_success.png": "||mu_i - mu_E|| and true success per iteration",
+        "weights.png": "Learned reward weights w per iteration, by feature component",
+        "mu_components.png": "mu_E against each method's mixture, per feature component",
+    }
+    plot_margins(histories, out / "margins.png")
+    plot_distance_and_success(histories, evaluation, out / "distance_success.png")
+    plot_weights(histories, out / "weights.png")
+    plot_mu_components(histories, evaluation, out / "mu_components.png")
+    if style.active:
+        figures["style.png"] = f"Style ({style.name}) violations and true success of each apprentice"
+        figures["reward_vs_true.png"] = "The learned reward against the true one (w*): cosine and EPIC"
+        plot_style_per_iteration(histories, evaluation, out / "style.png")
+        plot_reward_vs_true(histories, out / "reward_vs_true.png")
+    return figures
 
 
 def draw_reward_maps(job: StageJob, histories: dict[str, HistoryRecord]) -> dict[str, str]:
