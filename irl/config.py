@@ -317,6 +317,13 @@ class TransferConfig:
         "also, in each env, train a task-only agent on the task reward and fine-tune it on each reward for "
         "timesteps more (the same learner)",
     )
+    fine_tune_from: str = _spec(
+        "",
+        "'' or the path of a saved model (.zip)",
+        lambda v: isinstance(v, str),
+        "with fine_tune: fine-tune this agent (SB3, of [transfer] algo and [apprentice] net_arch, made for "
+        "the one env of [transfer] envs) instead of training the task-only agent; '': train it",
+    )
     recovered: bool = _spec(
         True,
         "true or false",
@@ -490,11 +497,29 @@ def config_from_dict(raw: dict[str, Any], source: str) -> Config:
     config = Config(**built)
     _check_style(config, source)
     _check_goals(config, source)
+    _check_fine_tune_source(config, source)
     if not config.peers.methods and not config.peers.yardstick:
         raise UserError(
             f"{source}: peers.methods is empty and peers.yardstick false: `irl peers` has nothing to train"
         )
     return config
+
+
+def _check_fine_tune_source(config: Config, source: str) -> None:
+    """A given fine-tune source is one env's agent, and only read with fine_tune on (the file itself is
+    checked by the transfer stage, before any training)."""
+    cfg = config.transfer
+    if not cfg.fine_tune_from:
+        return
+    if not cfg.fine_tune:
+        raise UserError(
+            f"{source}: transfer.fine_tune_from is read only with transfer.fine_tune = true; set it"
+        )
+    if len(cfg.envs) != 1:
+        raise UserError(
+            f"{source}: transfer.fine_tune_from is an agent of one env, and transfer.envs = {cfg.envs}; "
+            "list that env alone"
+        )
 
 
 def _check_goals(config: Config, source: str) -> None:

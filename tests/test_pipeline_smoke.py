@@ -369,6 +369,66 @@ def test_fine_tuned_transfer_starts_from_the_envs_task_only_agent(smoke_run, tmp
     assert "fine-tuned on the recovered rewards: max-margin in PandaReach-v3 " in markdown
 
 
+@pytest.mark.parametrize(
+    ("sets", "message"),
+    [
+        (["transfer.fine_tune_from=nowhere.zip"], "transfer.fine_tune_from = 'nowhere.zip' does not exist"),
+        (["transfer.algo=sac"], "is a TD3 agent and transfer.algo = 'sac'; set transfer.algo = 'td3'"),
+        (["apprentice.net_arch=[32]"], "has hidden layers [16] and apprentice.net_arch = [32]"),
+        (['transfer.envs=["PandaReachJoints-v3"]'], "give an agent made for PandaReachJoints-v3"),
+        (["transfer.fine_tune=false"], "transfer.fine_tune_from is read only with transfer.fine_tune = true"),
+        (['transfer.envs=["PandaReach-v3","PandaReachJoints-v3"]'], "is an agent of one env"),
+    ],
+)
+def test_a_bad_given_fine_tune_source_is_one_line_and_exit_2_before_any_training(
+    smoke_run, tmp_path, capsys, sets, message
+):
+    run = _own_copy(smoke_run, tmp_path)
+    mine = run / "irl/max-margin/iter_001/apprentice.zip"  # a TD3 agent of PandaReach-v3, layers [16]
+    defaults = [
+        'transfer.envs=["PandaReach-v3"]',
+        "transfer.fine_tune=true",
+        f"transfer.fine_tune_from={mine}",
+    ]
+    args = [a for s in [*defaults, *sets] for a in ("--set", s)]
+    assert main(["transfer", "--run-dir", str(run), *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1, err
+    assert not (run / "transfer").exists()
+
+
+def test_a_given_agent_takes_the_task_only_agents_place_as_the_fine_tunes_start(smoke_run, tmp_path, capsys):
+    run = _own_copy(smoke_run, tmp_path)
+    mine = tmp_path / "mine.zip"
+    mine.write_bytes((run / "irl/max-margin/iter_002/apprentice.zip").read_bytes())
+    sets = ['transfer.envs=["PandaReach-v3"]', "transfer.timesteps=120", "transfer.fine_tune=true"]
+    sets += ["transfer.recovered=false", f"transfer.fine_tune_from={mine}"]
+    args = [a for s in sets for a in ("--set", s)]
+    assert main(["transfer", "--run-dir", str(run), *args]) == 0
+    results = json.loads((run / "transfer/results.json").read_text())
+    assert results["fine_tune_from"] == str(mine)
+    kinds = [(a["method"], a["start"], a.get("given")) for a in results["agents"]]
+    assert kinds == [("true-reward", "scratch", None), ("task-only", "scratch", str(mine))] + [
+        ("true-reward", "task-only", None)
+    ]
+    assert (run / "transfer/task-only/PandaReach-v3/model.zip").read_bytes() == mine.read_bytes()
+    (run / "transfer/results.json").unlink()
+    capsys.readouterr()
+    assert main(["transfer", "--run-dir", str(run)]) == 0
+    err = capsys.readouterr().err
+    assert "taken earlier; reused" in err and err.count("finished earlier; reused") == 2
+    assert main(["report", "--run-dir", str(run)]) == 0
+    markdown = (run / "report/report.md").read_text()
+    assert f"| your agent {mine} (transfer.fine_tune_from) as it is: the fine-tunes' start |" in markdown
+    # Another file at the same path: taken again, and the fine-tune made again from it.
+    mine.write_bytes((run / "irl/max-margin/iter_001/apprentice.zip").read_bytes())
+    capsys.readouterr()
+    assert main(["transfer", "--run-dir", str(run)]) == 0
+    err = capsys.readouterr().err
+    assert "the agent to fine-tune, scored as it is" in err and "finished earlier; reused" in err
+    assert "fine-tuned/true-reward in PandaReach-v3: TD3 from the task-only agent" in err
+
+
 def _history(ws, lam):
     """A history.json record with the given apprentices' w's and mixture weights (the rest filler)."""
     from common.records import from_json_data

@@ -101,6 +101,7 @@ class TransferResults:
     joint_angles: bool = False
     start_box: list[list[float]] = field(default_factory=list)
     fine_tune: bool = False
+    fine_tune_from: str = ""  # [transfer] fine_tune_from: the user's agent fine-tuned ('': the task-only one)
     #: under a start_box: per env the run's own policies (expert, BC, mixtures, ...) scored there unchanged
     as_they_are: dict[str, dict[str, Scores]] = field(default_factory=dict)
 

@@ -11,7 +11,9 @@ Fine-tuned transfer (``[transfer] fine_tune``). A user with a working reacher in
 recovered reward. In each env the same learner first trains a task-only agent on the env's own task
 reward (success - 1, no style; the same budget), then each reward (the methods' and the true one) trains
 a copy of it for the same budget more: its networks, a fresh optimiser and replay buffer (see
-:func:`experts.training.start_from_policy`).
+:func:`experts.training.start_from_policy`). With ``[transfer] fine_tune_from`` the user's own agent
+takes the task-only agent's place: checked against the env, the learner and its networks before any
+training, copied in, scored as it is, and fine-tuned the same way.
 
 Which w (``[transfer] reward``). The loop trains each apprentice on one w, and after the first those
 w's are corrections relative to the policies found so far: a warm-started apprentice needs only to be
@@ -32,12 +34,13 @@ import dataclasses
 import shutil
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from common.errors import UserError
-from common.files import content_key, read_json, staged_folder, write_json
+from common.files import content_key, copy_file, file_digest, read_json, staged_folder, write_json
 from common.records import write_record
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, transfer_seed
@@ -192,6 +195,92 @@ def check_start_box(config: Config) -> None:
             raise UserError(f"transfer.start_box = {config.transfer.start_box}: {problem}; shrink the box")
 
 
+def check_fine_tune_source(config: Config) -> None:
+    """A [transfer] fine_tune_from that is missing, not an agent of [transfer] algo, or made for another
+    observation, action space or network than the one env's is a user error, before any training."""
+    from experts.envs import make_env
+    from experts.training import ALGORITHMS, load_model
+
+    cfg = config.transfer
+    if not cfg.fine_tune_from:
+        return
+    path, (env_id,) = Path(cfg.fine_tune_from), cfg.envs
+    named = f"transfer.fine_tune_from = {cfg.fine_tune_from!r}"
+    if not path.is_file():
+        raise UserError(f"{named} does not exist; give the path of a saved agent (.zip), or '' to train one")
+    env = make_env(
+        env_id,
+        horizon=config.run.horizon,
+        stream=Stream.TRANSFER_TRAIN,
+        seed=0,
+        variant=env_variant(config, env_id),
+    )
+    try:
+        model = load_model(path, like=env)
+    except UserError as exc:
+        raise UserError(
+            f"{named}: {exc}".split("; retrain")[0] + f"; give an agent made for {env_id}"
+        ) from None
+    finally:
+        env.close()
+    algo = next(name for name, cls in ALGORITHMS.items() if type(model) is cls)
+    if algo != cfg.algo:
+        raise UserError(
+            f"{named} is a {algo.upper()} agent and transfer.algo = {cfg.algo!r}; "
+            f"set transfer.algo = {algo!r}"
+        )
+    layers = list(model.policy_kwargs.get("net_arch", []))
+    if layers != list(config.apprentice.net_arch):
+        raise UserError(
+            f"{named} has hidden layers {layers} and apprentice.net_arch = {config.apprentice.net_arch}; "
+            f"set apprentice.net_arch = {layers}"
+        )
+
+
+def _given_source(config: Config, paths: RunPaths, runner: RolloutRunner, log: Log) -> dict[str, Any]:
+    """[transfer] fine_tune_from, copied in as the env's fine-tune source and scored as it is there;
+    keyed on the file's content, so an edited file is taken again (and its fine-tunes retrained)."""
+    from experts.policies import Saved
+
+    path, env_id = Path(config.transfer.fine_tune_from), runner.env_id
+    folder = paths.transfer_agent(TASK_ONLY_AGENT, env_id)
+    sections = config.to_dict()
+    key = content_key(
+        {
+            "given": file_digest(path),
+            "env_id": env_id,
+            "config": {k: sections[k] for k in ("run", "style")},
+            "variant": {"joint_angles": runner.variant.joint_angles, "start_box": config.transfer.start_box},
+            "style": config.expert.style,
+            "episodes": config.evaluate.episodes,
+            "region": config.demos.goal_region,
+        }
+    )
+    if (folder / "metrics.json").is_file():
+        done = read_json(folder / "metrics.json", "transfer metrics", "transfer --force")
+        if done.get("key") == key:
+            log(f"transfer: {path} in {env_id}: taken earlier; reused")
+            return done
+    log(f"transfer: {path} in {env_id}: the agent to fine-tune, scored as it is")
+    with staged_folder(folder) as staging:
+        copy_file(path, staging / "model.zip")
+        seeds = episode_seeds(Stream.EVALUATION, config.run.seed, config.evaluate.episodes)
+        episodes = runner.run(Saved(staging / "model.zip"), seeds)
+        result = {
+            "key": key,
+            "method": TASK_ONLY_AGENT,
+            "start": SCRATCH,
+            "given": str(path),
+            "env_id": env_id,
+            "w": None,
+            "timesteps": 0,
+            **true_task_scores(config, episodes),
+        }
+        write_json(staging / "metrics.json", result)
+    log(f"transfer: {path} in {env_id}: success {result['success_rate']:.3f} as it is")
+    return result
+
+
 def run_transfer(job: StageJob) -> None:
     """Every method's reward and the true one, a fresh agent each per env of [transfer] envs ->
     ``transfer/results.json``."""
@@ -200,6 +289,7 @@ def run_transfer(job: StageJob) -> None:
     if job.force and paths.transfer_dir.exists():
         shutil.rmtree(paths.transfer_dir)
     check_start_box(config)
+    check_fine_tune_source(config)
     cfg = config.transfer
     rewards = {
         m: transfer_weights(load_history(paths.history(m), m), cfg.reward) for m in methods if cfg.recovered
@@ -216,7 +306,10 @@ def run_transfer(job: StageJob) -> None:
                 agents.append({**result, "from_apprentices": indices})
             if not cfg.fine_tune:
                 continue
-            source = _train_and_score(config, paths, _Agent(TASK_ONLY_AGENT, None), runner, log)
+            if cfg.fine_tune_from:
+                source = _given_source(config, paths, runner, log)
+            else:
+                source = _train_and_score(config, paths, _Agent(TASK_ONLY_AGENT, None), runner, log)
             agents.append({**source, "from_apprentices": []})
             for method, (indices, w) in rewards.items():
                 tuned = _train_and_score(config, paths, _Agent(method, w, FINE_TUNED), runner, log, source)
@@ -230,6 +323,7 @@ def run_transfer(job: StageJob) -> None:
         joint_angles=cfg.joint_angles,
         start_box=cfg.start_box,
         fine_tune=cfg.fine_tune,
+        fine_tune_from=cfg.fine_tune_from,
         as_they_are=as_they_are,
     )
     write_record(paths.transfer_results, results)

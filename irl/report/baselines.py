@@ -21,6 +21,8 @@ def _fine_tuned(agent: dict[str, Any]) -> bool:
 
 def _agent_label(agent: dict[str, Any]) -> str:
     method, tuned = agent["method"], _fine_tuned(agent)
+    if "given" in agent:
+        return f"your agent {agent['given']} (transfer.fine_tune_from) as it is: the fine-tunes' start"
     if method == TASK_ONLY_AGENT:
         return "task reward -> fresh agent (task-only, the fine-tunes' start)"
     target = "task-only agent fine-tuned" if tuned else "fresh agent"
@@ -30,6 +32,8 @@ def _agent_label(agent: dict[str, Any]) -> str:
 
 
 def _agent_cost(agent: dict[str, Any]) -> str:
+    if "given" in agent:
+        return "trained elsewhere"
     more = " more" if _fine_tuned(agent) else ""
     return f"{agent['timesteps']} env steps{more}"
 
@@ -207,6 +211,7 @@ def baseline_finding(
             sources = ", ".join(
                 f"in {a['env_id']} {rate(a)}" for a in transfer.agents if a["method"] == TASK_ONLY_AGENT
             )
-            text += f"; each env's task-only agent ({sources}) fine-tuned on the recovered rewards: "
+            start = "the given agent" if transfer.fine_tune_from else "each env's task-only agent"
+            text += f"; {start} ({sources}) fine-tuned on the recovered rewards: "
             text += agents(False, FINE_TUNED) + ", on the true reward: " + agents(True, FINE_TUNED)
     return text + "."
