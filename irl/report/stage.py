@@ -6,7 +6,6 @@ import numpy as np
 
 from common.files import write_text
 from features.maps import REACH_THRESHOLD
-from features.styles import Style
 from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import load_evaluation, load_peer_results, load_transfer_results
@@ -44,8 +43,13 @@ def run_report(job: StageJob) -> None:
     evaluation = load_evaluation(paths.evaluation)
     histories = {m: load_history(paths.history(m), m) for m in methods}
     style = config.run_style
-    figures = draw_loop_figures(histories, evaluation, style, out) if methods else {}
+    figures = draw_loop_figures(histories, evaluation, out) if methods else {}
     figures["paths.png"] = "End-effector paths of the expert and the chosen apprentices"
+    if style.active and methods:
+        figures["style.png"] = f"Style ({style.name}) violations and true success of each apprentice"
+        figures["reward_vs_true.png"] = "The learned reward against the true one (w*): cosine and EPIC"
+        plot_style_per_iteration(histories, evaluation, out / "style.png")
+        plot_reward_vs_true(histories, out / "reward_vs_true.png")
     shown = chosen_policies(histories)
     if style.active:
         shown.insert(1, "task-only")
@@ -85,10 +89,10 @@ def run_report(job: StageJob) -> None:
 
 
 def draw_loop_figures(
-    histories: dict[str, HistoryRecord], evaluation: EvaluationRecord, style: Style, out: Path
+    histories: dict[str, HistoryRecord], evaluation: EvaluationRecord, out: Path
 ) -> dict[str, str]:
-    """The IRL loop's figures (margins, distances, weights, mu components; in a style run the style and
-    the reward against w* per iteration): file name -> title."""
+    """The IRL loop's figures, per iteration of every method (margins, distances, weights, mu
+    components): file name -> title."""
     figures = {
         "margins.png": "Margin t per iteration, every method, with the Monte-Carlo noise floor of mu_E",
         "distance_success.png": "||mu_i - mu_E|| and true success per iteration",
@@ -99,11 +103,6 @@ def draw_loop_figures(
     plot_distance_and_success(histories, evaluation, out / "distance_success.png")
     plot_weights(histories, out / "weights.png")
     plot_mu_components(histories, evaluation, out / "mu_components.png")
-    if style.active:
-        figures["style.png"] = f"Style ({style.name}) violations and true success of each apprentice"
-        figures["reward_vs_true.png"] = "The learned reward against the true one (w*): cosine and EPIC"
-        plot_style_per_iteration(histories, evaluation, out / "style.png")
-        plot_reward_vs_true(histories, out / "reward_vs_true.png")
     return figures
 
 
