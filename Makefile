@@ -23,7 +23,7 @@ P := $(RUN)/params
 include mk/stages.mk
 .PHONY: $(STAGE_TARGETS)
 
-.PHONY: help install install-peers run status sweep curve test test-all test-peers lint bench generated
+.PHONY: help install install-peers run status sweep curve test test-slow test-all test-peers lint bench generated
 
 ## help     : list the targets
 help:
@@ -68,9 +68,13 @@ N ?= 1,2,5,10,100
 curve: | $(INSTALLED)
 	$(IRL) sweep --config $(CONFIG) --run-dir $(RUN) --seeds $(SEEDS) --grid demos.episodes=$(N)
 
-## test     : the fast suite: unit tests and one smoke pipeline (about 4 minutes on 2 cores)
+## test     : the fast suite: unit tests and the smoke pipelines (16 to 24 minutes measured on 2 shared cores)
 test: | $(INSTALLED)
 	$(VENV)/bin/python -m pytest
+
+## test-slow: only the slow end-to-end, fault and benchmark tests (make test + make test-slow = make test-all)
+test-slow: | $(INSTALLED)
+	$(VENV)/bin/python -m pytest -m 'slow and not peers'
 
 ## test-all : every test of the default install, the slow end-to-end, fault and benchmark ones included
 test-all: | $(INSTALLED)
