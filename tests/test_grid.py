@@ -163,3 +163,31 @@ def test_a_grid_cell_whose_seed_lost_its_results_reruns_alone(gridded, tmp_path,
     assert [cell["finished"] for cell in summary["cells"].values()] == [2, 2]
     assert {p: p.stat().st_mtime_ns for p in kept} == kept
     assert (lost / "evaluation.json").is_file()
+
+
+def _stats(low, high):
+    return {"iqm": (low + high) / 2, "iqm_ci95": [low, high]}
+
+
+def test_the_curve_sentence_says_where_intervals_part_and_names_no_metric_the_run_lacks():
+    from irl.report.sweep_report import curve_finding
+
+    def cell(n, bc, mixture):
+        policies = {
+            "bc": {"success_rate": _stats(*bc), "violation_rate": None},
+            "projection/mixture": {"success_rate": _stats(*mixture), "violation_rate": None},
+        }
+        return {"values": {"demos.episodes": n}, "policies": policies}
+
+    summary = {
+        "grid": {"demos.episodes": ["2", "100"]},
+        "cells": {
+            "demos.episodes=2": cell(2, (0.0, 0.1), (0.9, 1.0)),
+            "demos.episodes=100": cell(100, (0.9, 1.0), (0.95, 1.0)),
+        },
+    }
+    assert curve_finding(summary, "success_rate") == (
+        "In true success (IQM over seeds, 95% bootstrap intervals): projection/mixture is above BC at "
+        "demos.episodes = 2; not apart from BC at demos.episodes = 100."
+    )
+    assert curve_finding(summary, "violation_rate") == ""  # no style: no sentence about one

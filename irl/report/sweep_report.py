@@ -248,6 +248,8 @@ def curve_finding(summary: dict[str, Any], metric: str = "success_rate") -> str:
         return ""
     key, order, _ = axis
     cells = summary["cells"]
+    if not any(_metrics(cell).get(metric) for cell in cells.values()):
+        return ""  # no such metric here (a violation rate without a style)
     label = METRICS[metric]
     parts = []
     for name in [n for n in _curve_names(summary) if n.endswith(CURVE_POLICIES[2:])]:
