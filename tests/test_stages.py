@@ -21,6 +21,7 @@ MAKE_COMMANDS = {
     "sweep",
     "curve",
     "test",
+    "test-slow",
     "test-all",
     "test-peers",
     "bench",
