@@ -208,6 +208,7 @@ def check_fine_tune_source(config: Config) -> None:
     named = f"transfer.fine_tune_from = {cfg.fine_tune_from!r}"
     if not path.is_file():
         raise UserError(f"{named} does not exist; give the path of a saved agent (.zip), or '' to train one")
+    model = load_model(path)
     env = make_env(
         env_id,
         horizon=config.run.horizon,
@@ -215,14 +216,11 @@ def check_fine_tune_source(config: Config) -> None:
         seed=0,
         variant=env_variant(config, env_id),
     )
-    try:
-        model = load_model(path, like=env)
-    except UserError as exc:
-        raise UserError(
-            f"{named}: {exc}".split("; retrain")[0] + f"; give an agent made for {env_id}"
-        ) from None
-    finally:
-        env.close()
+    wrong = [k for k in ("observation_space", "action_space") if getattr(model, k) != getattr(env, k)]
+    env.close()
+    if wrong:
+        space = wrong[0].replace("_", " ")
+        raise UserError(f"{named} has another {space} than {env_id}'s; give an agent made for {env_id}")
     algo = next(name for name, cls in ALGORITHMS.items() if type(model) is cls)
     if algo != cfg.algo:
         raise UserError(
