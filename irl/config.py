@@ -317,6 +317,13 @@ class TransferConfig:
         "also, in each env, train a task-only agent on the task reward and fine-tune it on each reward for "
         "timesteps more (the same learner)",
     )
+    fresh: bool = _spec(
+        True,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "train a fresh agent from scratch on each reward in each env; false: the fine-tunes alone (with "
+        "fine_tune)",
+    )
     fine_tune_from: str = _spec(
         "",
         "'' or the path of a saved model (.zip)",
@@ -506,9 +513,14 @@ def config_from_dict(raw: dict[str, Any], source: str) -> Config:
 
 
 def _check_fine_tune_source(config: Config, source: str) -> None:
-    """A given fine-tune source is one env's agent, and only read with fine_tune on (the file itself is
-    checked by the transfer stage, before any training)."""
+    """The fine-tunes alone need fine_tune on; a given fine-tune source is one env's agent, and only read
+    with fine_tune on (the file itself is checked by the transfer stage, before any training)."""
     cfg = config.transfer
+    if not cfg.fresh and not cfg.fine_tune:
+        raise UserError(
+            f"{source}: transfer.fresh = false leaves only the fine-tunes, and transfer.fine_tune = false "
+            "trains none; set transfer.fine_tune = true or transfer.fresh = true"
+        )
     if not cfg.fine_tune_from:
         return
     if not cfg.fine_tune:

@@ -42,6 +42,7 @@ def test_defaults_round_trip_through_toml(write_config):
         ("[transfer]\nenvs = ['PandaPush-v3']", "the goal space of 'PandaPush-v3' is not that"),
         ("[transfer]\nenvs = []", "transfer.envs = [] is invalid"),
         ("[bc]\nvalidation_fraction = 1.0", "bc.validation_fraction = 1.0 is invalid"),
+        ("[transfer]\nfresh = false", "transfer.fresh = false leaves only the fine-tunes"),
     ],
 )
 def test_bad_values_name_key_value_and_what_is_allowed(write_config, text, message):

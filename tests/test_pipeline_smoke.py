@@ -369,6 +369,23 @@ def test_fine_tuned_transfer_starts_from_the_envs_task_only_agent(smoke_run, tmp
     assert "fine-tuned on the recovered rewards: max-margin in PandaReach-v3 " in markdown
 
 
+def test_fresh_false_trains_the_fine_tunes_alone(smoke_run, tmp_path, capsys):
+    run = _own_copy(smoke_run, tmp_path)
+    sets = ['transfer.envs=["PandaReach-v3"]', "transfer.timesteps=120", "transfer.fine_tune=true"]
+    sets += ["transfer.fresh=false"]
+    assert main(["transfer", "--run-dir", str(run), *[a for s in sets for a in ("--set", s)]]) == 0
+    results = json.loads((run / "transfer/results.json").read_text())
+    kinds = [(a["method"], a["start"]) for a in results["agents"]]
+    rewards = ["max-margin", "projection", "true-reward"]
+    assert kinds == [("task-only", "scratch")] + [(m, "task-only") for m in rewards]
+    assert not (run / "transfer/max-margin").exists()
+    assert main(["report", "--run-dir", str(run)]) == 0
+    markdown = (run / "report/report.md").read_text()
+    assert "fresh agents trained from scratch" not in markdown
+    assert "fine-tuned on the recovered rewards: max-margin in PandaReach-v3 " in markdown
+    assert "| max-margin reward -> fresh agent |" not in markdown
+
+
 @pytest.mark.parametrize(
     ("sets", "message"),
     [

@@ -13,7 +13,9 @@ reward (success - 1, no style; the same budget), then each reward (the methods' 
 a copy of it for the same budget more: its networks, a fresh optimiser and replay buffer (see
 :func:`experts.training.start_from_policy`). With ``[transfer] fine_tune_from`` the user's own agent
 takes the task-only agent's place: checked against the env, the learner and its networks before any
-training, copied in, scored as it is, and fine-tuned the same way.
+training, copied in, scored as it is, and fine-tuned the same way. ``[transfer] fresh = false`` trains
+the fine-tunes alone (no agent from scratch): what the user with a reacher wants, for little more than
+half the agents.
 
 Which w (``[transfer] reward``). The loop trains each apprentice on one w, and after the first those
 w's are corrections relative to the policies found so far: a warm-started apprentice needs only to be
@@ -299,7 +301,8 @@ def run_transfer(job: StageJob) -> None:
             if cfg.start_box and env_id not in JOINT_CONTROL_ENVS:  # where the run's policies can act
                 log(f"transfer: the run's policies as they are in {env_id}, starts drawn in the box")
                 as_they_are[env_id] = score_as_they_are(config, paths, runner, log)
-            for method, (indices, w) in rewards.items():
+            fresh = rewards if cfg.fresh else {}  # fresh = false: the fine-tunes alone
+            for method, (indices, w) in fresh.items():
                 result = _train_and_score(config, paths, _Agent(method, w), runner, log)
                 agents.append({**result, "from_apprentices": indices})
             if not cfg.fine_tune:

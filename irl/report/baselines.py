@@ -205,8 +205,8 @@ def baseline_finding(
             text += "; fresh agents trained from scratch on the recovered rewards: " + part
             if any("Joints" in env for env in transfer.envs):
                 text += ", where BC cannot act at all"
-        if any(a["method"] == TRUE_REWARD_AGENT for a in transfer.agents):
-            text += "; the same learner on the true reward: " + agents(True)
+        if part := agents(True):
+            text += "; the same learner on the true reward: " + part
         if transfer.fine_tune:
             sources = ", ".join(
                 f"in {a['env_id']} {rate(a)}" for a in transfer.agents if a["method"] == TASK_ONLY_AGENT
