@@ -191,3 +191,12 @@ def test_the_curve_sentence_says_where_intervals_part_and_names_no_metric_the_ru
         "demos.episodes = 2; not apart from BC at demos.episodes = 100."
     )
     assert curve_finding(summary, "violation_rate") == ""  # no style: no sentence about one
+    spans = [((0.3, 0.5), (0.0, 0.1)), ((0.0, 0.1), (0.2, 0.4))]  # (BC, mixture) at N = 2 and 100
+    for cell, (bc, mixture) in zip(summary["cells"].values(), spans, strict=True):
+        cell["policies"]["bc"]["violation_rate"] = _stats(*bc)
+        cell["policies"]["projection/mixture"]["violation_rate"] = _stats(*mixture)
+    assert curve_finding(summary, "violation_rate") == (  # more violations is worse: said so, not "above"
+        "In style violation (IQM over seeds, 95% bootstrap intervals): projection/mixture is worse than BC "
+        "(breaks the style more often) at demos.episodes = 100; better than BC (breaks the style less often) "
+        "at demos.episodes = 2."
+    )

@@ -241,6 +241,18 @@ def _apart(a: dict[str, Any] | None, b: dict[str, Any] | None) -> int:
     return -1 if a["iqm_ci95"][1] < b["iqm_ci95"][0] else 0
 
 
+#: How the curve sentence says that a policy's interval lies above (+1), below (-1) or across (0) BC's;
+#: a violation rate above BC's is the style broken more often, not a better score.
+VERDICTS = {
+    "success_rate": {1: "above BC", -1: "below BC", 0: "not apart from BC"},
+    "violation_rate": {
+        1: "worse than BC (breaks the style more often)",
+        -1: "better than BC (breaks the style less often)",
+        0: "not apart from BC",
+    },
+}
+
+
 def curve_finding(summary: dict[str, Any], metric: str = "success_rate") -> str:
     """Where BC and each method's mixture differ (IQM intervals apart) along the grid, and where not."""
     axis = _curve_axis(summary)
@@ -251,14 +263,14 @@ def curve_finding(summary: dict[str, Any], metric: str = "success_rate") -> str:
     if not any(_metrics(cell).get(metric) for cell in cells.values()):
         return ""  # no such metric here (a violation rate without a style)
     label = METRICS[metric]
+    words = VERDICTS.get(metric, VERDICTS["success_rate"])
     parts = []
     for name in [n for n in _curve_names(summary) if n.endswith(CURVE_POLICIES[2:])]:
-        verdicts: dict[str, list[str]] = {"above BC": [], "below BC": [], "not apart from BC": []}
+        verdicts: dict[str, list[str]] = {word: [] for word in words.values()}
         for cell in order:
             policies = cells[cell]["policies"]
             sign = _apart(policies.get(name, {}).get(metric), policies.get("bc", {}).get(metric))
-            verdict = {1: "above BC", -1: "below BC", 0: "not apart from BC"}[sign]
-            verdicts[verdict].append(str(cells[cell]["values"][key]))
+            verdicts[words[sign]].append(str(cells[cell]["values"][key]))
         said = "; ".join(f"{v} at {key} = {', '.join(at)}" for v, at in verdicts.items() if at)
         parts.append(f"{name} is {said}")
     if not parts:
