@@ -504,7 +504,7 @@ def config_from_dict(raw: dict[str, Any], source: str) -> Config:
     config = Config(**built)
     _check_style(config, source)
     _check_goals(config, source)
-    _check_fine_tune_source(config, source)
+    _check_fine_tune(config, source)
     if not config.peers.methods and not config.peers.yardstick:
         raise UserError(
             f"{source}: peers.methods is empty and peers.yardstick false: `irl peers` has nothing to train"
@@ -512,9 +512,10 @@ def config_from_dict(raw: dict[str, Any], source: str) -> Config:
     return config
 
 
-def _check_fine_tune_source(config: Config, source: str) -> None:
-    """The fine-tunes alone need fine_tune on; a given fine-tune source is one env's agent, and only read
-    with fine_tune on (the file itself is checked by the transfer stage, before any training)."""
+def _check_fine_tune(config: Config, source: str) -> None:
+    """The fine-tune settings agree: the fine-tunes alone (fresh = false) need fine_tune on; a given
+    fine-tune source is one env's agent, read only with fine_tune on (the file itself is checked by the
+    transfer stage, before any training)."""
     cfg = config.transfer
     if not cfg.fresh and not cfg.fine_tune:
         raise UserError(
