@@ -40,7 +40,7 @@ CONNECT_TIMEOUT_S = 5.0
 #: One seed of one cell (the cell without a name when there is no grid).
 Job = tuple[Cell, int]
 #: The policies compared over seeds (an apprentice only as its method's closest or in its mixture).
-SWEPT_KINDS = ("expert", "random", "task-only", "bc", "mixture", "closest")
+SWEPT_KINDS = ("expert", "random", "task-only", "bc", "replay", "mixture", "closest")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -308,12 +308,10 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
     no_irl = not load_config(paths.config, []).irl.methods  # the baselines alone: no learn stage ran
     summary = {} if no_irl else read_json(paths.irl_summary, "IRL summary", "learn")
     record["policies"] = {
-        name: {
-            **{k: entry[k] for k in ("success_rate", "normalised_mean_return")},
-            **({"violation_rate": entry["style"]["violation_rate"]} if "style" in entry else {}),
-        }
+        who: scores
         for name, entry in evaluation.policies.items()
         if entry["kind"] in SWEPT_KINDS
+        for who, scores in scores_by_goals(name, entry).items()
     }
     record["methods"] = {
         m: {
@@ -342,12 +340,26 @@ def _transfer_scores(results: TransferResults) -> dict[str, dict[str, float]]:
     for env, policies in results.as_they_are.items():
         scored |= {f"{name} (as it is) in {env}": entry for name, entry in policies.items()}
     return {
-        who: {
-            "success_rate": entry["success_rate"],
-            **({"violation_rate": entry["style"]["violation_rate"]} if "style" in entry else {}),
-        }
+        named: scores
         for who, entry in scored.items()
+        for named, scores in scores_by_goals(who, entry).items()
     }
+
+
+def scores_by_goals(name: str, entry: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """One scored policy's numbers compared over seeds (success; normalised return and the style's violation
+    rate where scored) and, under a ``[demos] goal_region``, the same as ``"<name> (seen goals)"`` and
+    ``"<name> (unseen goals)"``: the goal shift is read over seeds on the goals no demonstration showed."""
+
+    def scores(scored: dict[str, Any]) -> dict[str, float]:
+        return {
+            "success_rate": scored["success_rate"],
+            **{k: scored[k] for k in ("normalised_mean_return",) if k in scored},
+            **({"violation_rate": scored["style"]["violation_rate"]} if "style" in scored else {}),
+        }
+
+    parts = entry.get("goals", {})
+    return {name: scores(entry), **{f"{name} ({part} goals)": scores(parts[part]) for part in parts}}
 
 
 #: What is compared over seeds, per policy; the style's violation rate only in style runs (else None).
@@ -414,4 +426,5 @@ def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]
 
 
 def _policy_order(name: str) -> tuple[int, str]:
-    return ({"expert": 0, "random": 1, "task-only": 2, "bc": 3}.get(name, 4), name)
+    base = name.split(" (", 1)[0]  # "bc (unseen goals)" stays beside "bc"
+    return ({"expert": 0, "random": 1, "task-only": 2, "bc": 3, "replay": 4}.get(base, 5), name)

@@ -9,6 +9,7 @@ from experts.seeding import Stream, episode_seeds
 from features.regions import AllOf, GoalRegion
 from irl.config import load_config
 from irl.pipeline.evaluate import true_task_scores
+from irl.sweep import scores_by_goals
 from tests.conftest import CONFIGS
 
 
@@ -39,6 +40,20 @@ def test_demonstrations_draw_only_region_goals_and_evaluation_splits_seen_from_u
     assert split["seen"]["episodes"] == inside.sum() and split["unseen"]["episodes"] == (~inside).sum()
     assert 0 < inside.sum() < 40
     assert "goals" not in true_task_scores(load_config(CONFIGS / "reach.toml"), everywhere)  # no region
+    # over seeds, each side is a policy of its own: the sweep reads the shift on the unseen goals
+    styled = load_config(CONFIGS / "reach_avoid_shift.toml", ["compute.workers=1"])
+    entry = true_task_scores(styled, everywhere)
+    scores = scores_by_goals("bc", entry)
+    assert list(scores) == ["bc", "bc (seen goals)", "bc (unseen goals)"]
+    for part in ("seen", "unseen"):
+        side = entry["goals"][part]
+        assert scores[f"bc ({part} goals)"] == {
+            "success_rate": side["success_rate"],
+            "violation_rate": side["style"]["violation_rate"],
+        }
+    assert list(scores_by_goals("bc", true_task_scores(load_config(CONFIGS / "reach.toml"), everywhere))) == [
+        "bc"
+    ]
 
 
 def test_nearest_demonstration_replay_plays_back_the_nearest_goals_actions(tmp_path):

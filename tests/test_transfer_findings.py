@@ -1,6 +1,6 @@
 """The sweep report's sentences on transfer over seeds, from the intervals alone."""
 
-from irl.report.sweep_report import transfer_findings
+from irl.report.sweep_report import goal_findings, transfer_findings
 
 
 def _stats(iqm, low, high):
@@ -30,4 +30,52 @@ def test_a_failed_yardstick_labels_its_condition_learner_limited():
         "above it.",
         "fresh agents in PandaReachJoints-v3: learner-limited (the yardstick's IQM success 0.500 "
         "(0.300-0.700) is below 0.9); the recovered rewards' agents there are not read as their failure.",
+    ]
+
+
+def _styled(success, violation):
+    return {
+        "success_rate": {"iqm": success[0], "iqm_ci95": list(success[1:])},
+        "violation_rate": {"iqm": violation[0], "iqm_ci95": list(violation[1:])},
+    }
+
+
+def test_a_goal_shift_is_read_against_bc_on_each_side_in_success_and_violation():
+    policies = {
+        "bc": _styled((0.8, 0.7, 0.9), (0.3, 0.2, 0.4)),
+        "bc (seen goals)": _styled((1.0, 1.0, 1.0), (0.01, 0.0, 0.02)),
+        "bc (unseen goals)": _styled((0.6, 0.5, 0.7), (0.5, 0.4, 0.6)),
+        "projection/mixture (seen goals)": _styled((1.0, 0.99, 1.0), (0.08, 0.04, 0.15)),
+        "projection/mixture (unseen goals)": _styled((0.99, 0.95, 1.0), (0.04, 0.01, 0.09)),
+        "projection/closest (unseen goals)": _styled((0.65, 0.55, 0.8), (0.7, 0.65, 0.8)),
+        "task-only (unseen goals)": _styled((1.0, 1.0, 1.0), (0.47, 0.4, 0.55)),
+    }
+    assert goal_findings(policies) == [
+        "on unseen goals: BC 0.600 (0.500-0.700) (violation 0.500 (0.400-0.600)); projection/mixture 0.990 "
+        "(0.950-1.000) is above BC, violation 0.040 (0.010-0.090) better than BC (breaks the style less "
+        "often); projection/closest 0.650 (0.550-0.800) is not apart from BC, violation 0.700 (0.650-0.800) "
+        "worse than BC (breaks the style more often).",
+        "on seen goals: BC 1.000 (1.000-1.000) (violation 0.010 (0.000-0.020)); projection/mixture 1.000 "
+        "(0.990-1.000) is not apart from BC, violation 0.080 (0.040-0.150) worse than BC (breaks the style "
+        "more often).",
+    ]
+    assert goal_findings({"bc": policies["bc"]}) == []  # no goal region: nothing to say
+
+
+def test_agents_are_read_against_the_yardstick_in_violation_too_and_unseen_goals_are_a_condition():
+    transfer = {
+        "true-reward in PandaReach-v3 (unseen goals)": _styled((1.0, 0.98, 1.0), (0.02, 0.0, 0.05)),
+        "max-margin in PandaReach-v3 (unseen goals)": _styled((0.97, 0.9, 1.0), (0.3, 0.2, 0.4)),
+        "bc (as it is) in PandaReach-v3 (unseen goals)": _styled((0.6, 0.5, 0.7), (0.5, 0.4, 0.6)),
+        "max-margin/mixture (as it is) in PandaReach-v3 (unseen goals)": _styled(
+            (0.95, 0.9, 1.0), (0.1, 0.0, 0.2)
+        ),
+    }
+    assert transfer_findings(transfer) == [
+        "fresh agents in PandaReach-v3 (unseen goals): the yardstick reaches 1.000 (0.980-1.000) (violation "
+        "0.020 (0.000-0.050)); max-margin 0.970 (0.900-1.000) is not apart from it, violation 0.300 "
+        "(0.200-0.400) worse than it (breaks the style more often).",
+        "as they are in PandaReach-v3 (unseen goals): BC 0.600 (0.500-0.700) (violation 0.500 "
+        "(0.400-0.600)); max-margin/mixture 0.950 (0.900-1.000) is above it, violation 0.100 "
+        "(0.000-0.200) better than it (breaks the style less often).",
     ]

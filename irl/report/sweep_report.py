@@ -93,6 +93,7 @@ def write_sweep_report(summary: dict[str, Any], out: Path) -> None:
 mean and the interquartile mean (IQM, <code>trim_mean(x, 0.25)</code>), each with a 95% percentile-bootstrap
 interval over seeds. Success is each seed's true-task success rate on its evaluation episodes.</p>
 {_stats_table(summary)}
+{_goals_section(summary)}
 <h2>Methods</h2><ul>{methods}</ul>
 {_transfer_section(summary)}
 <p>Env steps per seed (expert and apprentices): {_cell(summary["env_steps"], "mean", 0)}; wall seconds per
@@ -116,13 +117,14 @@ def transfer_findings(transfer: dict[str, Any]) -> list[str]:
     conditions = sorted({who.split(" in ", 1)[1] for who in transfer})
     for env in conditions:
         for start, prefix in (("fresh", ""), ("fine-tuned", "fine-tuned/")):
-            yardstick = transfer.get(f"{prefix}true-reward in {env}", {}).get("success_rate")
-            if yardstick is None:
+            yardstick = transfer.get(f"{prefix}true-reward in {env}", {})
+            reached = yardstick.get("success_rate")
+            if reached is None:
                 continue
             label = f"{start} agents in {env}"
-            if yardstick["iqm"] < YARDSTICK_WORKS:
+            if reached["iqm"] < YARDSTICK_WORKS:
                 sentences.append(
-                    f"{label}: learner-limited (the yardstick's IQM success {_cell(yardstick, 'iqm')} is "
+                    f"{label}: learner-limited (the yardstick's IQM success {_cell(reached, 'iqm')} is "
                     f"below {YARDSTICK_WORKS:g}); the recovered rewards' agents there are not read as "
                     "their failure."
                 )
@@ -135,26 +137,35 @@ def transfer_findings(transfer: dict[str, Any]) -> list[str]:
                 method = method.removeprefix(prefix)
                 if method in ("true-reward", "task-only") or "/" in method:
                     continue
-                sign = _apart(stats.get("success_rate"), yardstick)
-                verdict = {1: "above", -1: "below", 0: "not apart from"}[sign]
-                verdicts.append(f"{method} {_cell(stats.get('success_rate'), 'iqm')} is {verdict} it")
+                verdicts.append(_compared(method, stats, yardstick, "it"))
             said = "; ".join(verdicts) or "no recovered reward trained"
-            sentences.append(f"{label}: the yardstick reaches {_cell(yardstick, 'iqm')}; {said}.")
-        bc = transfer.get(f"bc (as it is) in {env}", {}).get("success_rate")
+            reaches = _with_violation("the yardstick reaches", yardstick)
+            sentences.append(f"{label}: {reaches}; {said}.")
+        bc = transfer.get(f"bc (as it is) in {env}")
         mixtures = {
-            who.split(" (as it is)")[0]: stats.get("success_rate")
+            who.split(" (as it is)")[0]: stats
             for who, stats in transfer.items()
             if who.endswith(f"/mixture (as it is) in {env}")
         }
         if bc is not None and mixtures:
-            verdicts = [
-                f"{name} {_cell(stats, 'iqm')} is "
-                + {1: "above", -1: "below", 0: "not apart from"}[_apart(stats, bc)]
-                + " it"
-                for name, stats in mixtures.items()
-            ]
-            sentences.append(f"as they are in {env}: BC {_cell(bc, 'iqm')}; " + "; ".join(verdicts) + ".")
+            verdicts = [_compared(name, stats, bc, "it") for name, stats in mixtures.items()]
+            sentences.append(
+                f"as they are in {env}: {_with_violation('BC', bc)}; " + "; ".join(verdicts) + "."
+            )
     return sentences
+
+
+def _goals_section(summary: dict[str, Any]) -> str:
+    """Under a goal region: one sentence per side of it (the table's "(unseen goals)" rows)."""
+    sentences = goal_findings(summary["policies"])
+    if not sentences:
+        return ""
+    items = "".join(f"<li>{html.escape(sentence)}</li>" for sentence in sentences)
+    return (
+        "<h2>Goals the demonstrations never saw</h2><p>The demonstrations hold only goals inside "
+        "<code>[demos] goal_region</code>; each policy is scored on the goals outside it (unseen) and "
+        f"inside (seen) apart, IQM over seeds with 95% bootstrap intervals.</p><ul>{items}</ul>"
+    )
 
 
 def _transfer_section(summary: dict[str, Any]) -> str:
@@ -241,16 +252,59 @@ def _apart(a: dict[str, Any] | None, b: dict[str, Any] | None) -> int:
     return -1 if a["iqm_ci95"][1] < b["iqm_ci95"][0] else 0
 
 
-#: How the curve sentence says that a policy's interval lies above (+1), below (-1) or across (0) BC's;
-#: a violation rate above BC's is the style broken more often, not a better score.
+#: How a sentence says that a policy's IQM interval lies above (+1), below (-1) or across (0) another's
+#: ("{}": BC, the yardstick): a violation rate above the other's is the style broken more often.
 VERDICTS = {
-    "success_rate": {1: "above BC", -1: "below BC", 0: "not apart from BC"},
+    "success_rate": {1: "above {}", -1: "below {}", 0: "not apart from {}"},
     "violation_rate": {
-        1: "worse than BC (breaks the style more often)",
-        -1: "better than BC (breaks the style less often)",
-        0: "not apart from BC",
+        1: "worse than {} (breaks the style more often)",
+        -1: "better than {} (breaks the style less often)",
+        0: "not apart from {}",
     },
 }
+
+
+def _verdict(metric: str, stats: dict[str, Any] | None, other: dict[str, Any] | None, than: str) -> str:
+    return VERDICTS[metric][_apart(stats, other)].format(than)
+
+
+def _compared(name: str, scores: dict[str, Any], other: dict[str, Any], than: str) -> str:
+    """``name``'s success against ``other``'s, and its violation where both have one."""
+    said = (
+        f"{name} {_cell(scores.get('success_rate'), 'iqm')} is "
+        f"{_verdict('success_rate', scores.get('success_rate'), other.get('success_rate'), than)}"
+    )
+    if scores.get("violation_rate") and other.get("violation_rate"):
+        said += (
+            f", violation {_cell(scores['violation_rate'], 'iqm')} "
+            f"{_verdict('violation_rate', scores['violation_rate'], other['violation_rate'], than)}"
+        )
+    return said
+
+
+def _with_violation(name: str, scores: dict[str, Any]) -> str:
+    violation = scores.get("violation_rate")
+    return f"{name} {_cell(scores.get('success_rate'), 'iqm')}" + (
+        f" (violation {_cell(violation, 'iqm')})" if violation else ""
+    )
+
+
+def goal_findings(policies: dict[str, Any]) -> list[str]:
+    """Under a goal region, one sentence per side (goals unseen, then seen in the demonstrations): where
+    each mixture and closest apprentice lies against BC there, in success and violation."""
+    sentences = []
+    for part in ("unseen", "seen"):
+        bc = policies.get(f"bc ({part} goals)")
+        if bc is None:
+            continue
+        outputs = [
+            _compared(name.removesuffix(f" ({part} goals)"), scores, bc, "BC")
+            for name, scores in policies.items()
+            if name.endswith((f"/mixture ({part} goals)", f"/closest ({part} goals)"))
+        ]
+        said = "; ".join(outputs) or "no IRL method in this run"
+        sentences.append(f"on {part} goals: {_with_violation('BC', bc)}; {said}.")
+    return sentences
 
 
 def curve_finding(summary: dict[str, Any], metric: str = "success_rate") -> str:
@@ -263,7 +317,7 @@ def curve_finding(summary: dict[str, Any], metric: str = "success_rate") -> str:
     if not any(_metrics(cell).get(metric) for cell in cells.values()):
         return ""  # no such metric here (a violation rate without a style)
     label = METRICS[metric]
-    words = VERDICTS.get(metric, VERDICTS["success_rate"])
+    words = {sign: verdict.format("BC") for sign, verdict in VERDICTS[metric].items()}
     parts = []
     for name in [n for n in _curve_names(summary) if n.endswith(CURVE_POLICIES[2:])]:
         verdicts: dict[str, list[str]] = {word: [] for word in words.values()}
