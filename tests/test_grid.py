@@ -196,7 +196,7 @@ def test_the_curve_sentence_says_where_intervals_part_and_names_no_metric_the_ru
         cell["policies"]["bc"]["violation_rate"] = _stats(*bc)
         cell["policies"]["projection/mixture"]["violation_rate"] = _stats(*mixture)
     assert curve_finding(summary, "violation_rate") == (  # more violations is worse: said so, not "above"
-        "In style violation (IQM over seeds, 95% bootstrap intervals): projection/mixture is worse than BC "
-        "(breaks the style more often) at demos.episodes = 100; better than BC (breaks the style less often) "
-        "at demos.episodes = 2."
+        "In style violation (IQM over seeds, 95% bootstrap intervals): projection/mixture is better than BC "
+        "(breaks the style less often) at demos.episodes = 2; worse than BC (breaks the style more often) "
+        "at demos.episodes = 100."  # the verdicts in the order they first hold along the axis
     )

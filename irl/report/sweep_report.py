@@ -320,12 +320,12 @@ def curve_finding(summary: dict[str, Any], metric: str = "success_rate") -> str:
     words = {sign: verdict.format("BC") for sign, verdict in VERDICTS[metric].items()}
     parts = []
     for name in [n for n in _curve_names(summary) if n.endswith(CURVE_POLICIES[2:])]:
-        verdicts: dict[str, list[str]] = {word: [] for word in words.values()}
+        verdicts: dict[str, list[str]] = {}  # in the order they first hold along the axis
         for cell in order:
             policies = cells[cell]["policies"]
             sign = _apart(policies.get(name, {}).get(metric), policies.get("bc", {}).get(metric))
-            verdicts[words[sign]].append(str(cells[cell]["values"][key]))
-        said = "; ".join(f"{v} at {key} = {', '.join(at)}" for v, at in verdicts.items() if at)
+            verdicts.setdefault(words[sign], []).append(str(cells[cell]["values"][key]))
+        said = "; ".join(f"{v} at {key} = {', '.join(at)}" for v, at in verdicts.items())
         parts.append(f"{name} is {said}")
     if not parts:
         return ""
