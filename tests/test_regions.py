@@ -39,7 +39,8 @@ def test_demonstrations_draw_only_region_goals_and_evaluation_splits_seen_from_u
     inside = everywhere.desired_goal[:, 0, 1] >= 0
     assert split["seen"]["episodes"] == inside.sum() and split["unseen"]["episodes"] == (~inside).sum()
     assert 0 < inside.sum() < 40
-    assert "goals" not in true_task_scores(load_config(CONFIGS / "reach.toml"), everywhere)  # no region
+    plain = true_task_scores(load_config(CONFIGS / "reach.toml"), everywhere)
+    assert "goals" not in plain  # no region
     # over seeds, each side is a policy of its own: the sweep reads the shift on the unseen goals
     styled = load_config(CONFIGS / "reach_avoid_shift.toml", ["compute.workers=1"])
     entry = true_task_scores(styled, everywhere)
@@ -51,9 +52,7 @@ def test_demonstrations_draw_only_region_goals_and_evaluation_splits_seen_from_u
             "success_rate": side["success_rate"],
             "violation_rate": side["style"]["violation_rate"],
         }
-    assert list(scores_by_goals("bc", true_task_scores(load_config(CONFIGS / "reach.toml"), everywhere))) == [
-        "bc"
-    ]
+    assert list(scores_by_goals("bc", plain)) == ["bc"]
 
 
 def test_nearest_demonstration_replay_plays_back_the_nearest_goals_actions(tmp_path):
