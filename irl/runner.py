@@ -140,7 +140,31 @@ def run_pipeline(config: Config, paths: RunPaths, force: bool, log: Log) -> None
 
 def stage_status(config: Config, paths: RunPaths, pipeline_only: bool = False) -> dict[str, str]:
     """Each stamp's state under the same rule the runner skips by (of the pipeline's stages only, or
-    of every stage)."""
+    of every stage), for ``config`` as given: nothing is recorded here, so a stage whose parameter
+    file ``config`` would rewrite, or one after it, is stale although its stamp still matches."""
+    changed = {stage.name for stage in STAGES if _parameters_changed(stage, config, paths)}
+
+    def state(stage: Stage, stamp: StageStamp) -> str:
+        recorded = stamp.state()
+        if recorded != "up to date":
+            return recorded
+        if stage.name in changed:
+            return "stale (its parameters changed)"
+        if changed & ({earlier.name for earlier in needed(stage)} | set(stage.reads_if_present)):
+            return "stale (an earlier stage's parameters changed)"
+        return recorded
+
     stages = PIPELINE if pipeline_only else STAGES
-    stamps = [_stamp(stage, config, paths, m) for stage in stages for m in _methods(stage, config, None)]
-    return {stamp.stage: stamp.state() for stamp in stamps}
+    return {
+        stamp.stage: state(stage, stamp)
+        for stage in stages
+        for stamp in [_stamp(stage, config, paths, m) for m in _methods(stage, config, None)]
+    }
+
+
+def _parameters_changed(stage: Stage, config: Config, paths: RunPaths) -> bool:
+    """Whether recording ``config`` would rewrite the stage's parameter file (read, not written)."""
+    recorded = paths.params(stage.name)
+    return recorded.is_file() and recorded.read_text(encoding="utf-8") != section_toml(
+        config, *stage.sections
+    )

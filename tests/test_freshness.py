@@ -76,8 +76,8 @@ def test_changed_content_with_an_older_timestamp_is_still_stale(learned_run, cap
     assert _history(learned_run)["mu_expert"] == data["mu"]
 
 
-def _states(capsys, run):
-    return dict(line.split(": ", 1) for line in _irl(capsys, "status", "--run-dir", run).splitlines())
+def _states(capsys, run, *sets):
+    return dict(line.split(": ", 1) for line in _irl(capsys, "status", "--run-dir", run, *sets).splitlines())
 
 
 def test_status_reports_each_stage_by_content(learned_run, capsys):
@@ -92,6 +92,19 @@ def test_status_reports_each_stage_by_content(learned_run, capsys):
     states = _states(capsys, learned_run)
     assert states["demos"] == "stale (inputs or outputs changed)"  # its output is not what it wrote
     assert states["features"] == "stale (inputs or outputs changed)"
+
+
+def test_status_reads_a_changed_setting_before_any_run_records_it(learned_run, capsys):
+    """Status (and the sweep, which asks it whether a seed is finished) judges the config as given, not
+    the run's recorded parameter files: the stage a --set changes and every stage after it are stale,
+    and nothing is written."""
+    recorded = {p: p.read_text() for p in (learned_run / "params").iterdir()}
+    states = _states(capsys, learned_run, "--set", "demos.episodes=12")
+    assert states["expert"] == "up to date"
+    assert states["demos"] == "stale (its parameters changed)"
+    assert states["features"] == states["learn projection"] == "stale (an earlier stage's parameters changed)"
+    assert {p: p.read_text() for p in recorded} == recorded
+    assert _states(capsys, learned_run)["demos"] == "up to date"
 
 
 def test_a_stamp_of_an_older_artifact_layout_is_stale(tmp_path, smoke_config):

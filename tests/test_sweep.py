@@ -182,3 +182,8 @@ def test_a_sweep_with_transfer_seeds_each_seeds_agents_and_summarises_them(swept
     assert main(args) == 0  # nothing left to do: every seed's transfer is up to date
     err = capsys.readouterr().err
     assert err.count("is up to date") == 2 and "submitted" not in err
+    assert main([*args, "--set", "transfer.timesteps=130"]) == 0  # a changed setting reruns what it feeds
+    assert "2 seed(s) submitted" in capsys.readouterr().err
+    for seed in (0, 1):
+        assert json.loads((run / f"seeds/{seed}/transfer/results.json").read_text())["timesteps"] == 130
+    assert {path: path.stat().st_mtime_ns for path in learned} == learned
