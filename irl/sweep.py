@@ -164,8 +164,15 @@ def ray_cluster(address: str | None, num_cpus: int | None = None) -> Iterator[An
             ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False, **options)
         else:
             ray.init(address=address, **options)
-    except ConnectionError as exc:
-        raise UserError(f"cannot join the Ray cluster at {address}: {exc}") from None
+    except (OSError, ray.exceptions.RayError) as exc:  # OSError: ConnectionError too
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if address is not None:
+            raise UserError(f"cannot join the Ray cluster at {address}: {reason}") from None
+        # met on a loaded machine: the new cluster's GCS server did not answer in time
+        raise UserError(
+            f"could not start a local Ray cluster ({reason}); run the sweep again, or start one with "
+            "`ray start --head` and pass its address with --address"
+        ) from None
     try:
         yield ray
     finally:

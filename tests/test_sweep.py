@@ -47,6 +47,14 @@ def test_an_address_nothing_answers_at(tmp_path, capsys):
     assert time.monotonic() - start < 30
 
 
+def test_a_local_cluster_that_cannot_start(tmp_path, capsys, monkeypatch):
+    (tmp_path / "file").write_text("")
+    monkeypatch.setenv("RAY_TMPDIR", str(tmp_path / "file" / "ray"))  # Ray cannot make its session folder
+    assert main(["sweep", "--config", SMOKE, "--run-dir", str(tmp_path / "s"), "--seeds", "0"]) == 2
+    assert "could not start a local Ray cluster" in _one_line_error(capsys.readouterr().err)
+    assert not (tmp_path / "s" / "seeds").exists()
+
+
 def test_a_config_error_is_reported_once_before_any_task(tmp_path, capsys, write_config):
     config = write_config("[expert]\nalgo = 'sac'\n")
     assert main(["sweep", "--config", str(config), "--run-dir", str(tmp_path / "s"), "--seeds", "0-4"]) == 2
