@@ -14,3 +14,10 @@ class SolverError(UserError):
 
 class NumericalError(UserError):
     """Non-finite numbers where the maths needs finite ones: a diverged apprentice or a NaN weight."""
+
+
+def first_line(exc: BaseException) -> str:
+    """An exception's message cut to its first line (its type's name where it has none), for a one-line
+    error that wraps what a library raised."""
+    lines = str(exc).splitlines()
+    return lines[0] if lines else type(exc).__name__

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from common.errors import UserError
+from common.errors import UserError, first_line
 from experts.demos import require_episodes
 from experts.episodes import Episodes
 
@@ -99,9 +99,7 @@ def export_episodes(
             )
     except (ValueError, OSError) as exc:
         shutil.rmtree(folder, ignore_errors=True)  # nothing half-written stays
-        raise UserError(
-            f"cannot write the Minari dataset {dataset_id!r}: {str(exc).splitlines()[0]}"
-        ) from None
+        raise UserError(f"cannot write the Minari dataset {dataset_id!r}: {first_line(exc)}") from None
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise
@@ -128,9 +126,8 @@ def import_episodes(
             warnings.simplefilter("ignore")
             dataset = minari.load_dataset(dataset_id, download=False)
     except Exception as exc:  # noqa: BLE001  (minari raises several kinds for a missing or bad dataset)
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise UserError(
-            f"cannot load the local {where} ({reason}); list the local ones with `minari list local`"
+            f"cannot load the local {where} ({first_line(exc)}); list the local ones with `minari list local`"
         ) from None
     spec = dataset.spec.env_spec
     recorded_on = spec.id if spec is not None else "no env"

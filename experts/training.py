@@ -24,7 +24,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.td3.policies import MultiInputPolicy
 
-from common.errors import NumericalError, UserError
+from common.errors import NumericalError, UserError, first_line
 from common.files import atomic_path
 from experts.envs import PLAIN, EnvVariant, GoalFilter, make_env
 from experts.episodes import Episodes
@@ -251,7 +251,7 @@ def start_from_policy(model: BaseAlgorithm, path: Path) -> None:
         model.policy.load_state_dict(saved.policy.state_dict())
     except RuntimeError as exc:
         raise UserError(
-            f"model file {path} has other networks than [apprentice] asks for ({str(exc).splitlines()[0]}); "
+            f"model file {path} has other networks than [apprentice] asks for ({first_line(exc)}); "
             "rerun `irl learn --force`"
         ) from None
     model.random_warmup = False  # type: ignore[attr-defined]

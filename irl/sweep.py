@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from common.errors import UserError
+from common.errors import UserError, first_line
 from common.files import read_json, write_json
 from common.lock import folder_lock
 from irl.config import load_config
@@ -165,13 +165,12 @@ def ray_cluster(address: str | None, num_cpus: int | None = None) -> Iterator[An
         else:
             ray.init(address=address, **options)
     except (OSError, ray.exceptions.RayError) as exc:  # OSError: ConnectionError too
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         if address is not None:
-            raise UserError(f"cannot join the Ray cluster at {address}: {reason}") from None
+            raise UserError(f"cannot join the Ray cluster at {address}: {first_line(exc)}") from None
         # met on a loaded machine: the new cluster's GCS server did not answer in time
         raise UserError(
-            f"could not start a local Ray cluster ({reason}); run the sweep again, or start one with "
-            "`ray start --head` and pass its address with --address"
+            f"could not start a local Ray cluster ({first_line(exc)}); run the sweep again, or start one "
+            "with `ray start --head` and pass its address with --address"
         ) from None
     try:
         yield ray
@@ -275,7 +274,7 @@ def _collect(
             result = ray.get(ready)
             result["wall_s"] = round(sum(r["wall_s"] for r in ray.get(earlier)) + result["wall_s"], 3)
         except ray.exceptions.RayError as exc:
-            result = {"status": "failed", "error": str(exc).splitlines()[0], "wall_s": 0.0}
+            result = {"status": "failed", "error": first_line(exc), "wall_s": 0.0}
         results[job] = result
         if folder[job].is_dir():
             write_json(folder[job] / SEED_RESULT, result)

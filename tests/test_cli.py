@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from common.errors import first_line
 from irl.cli import main
 from tests.conftest import ROOT
 
@@ -39,6 +40,11 @@ def test_config_mistakes_are_one_line_exit_2(capsys, tmp_path, write_config, con
     code, err = _irl(capsys, "expert", "--config", write_config(config), "--run-dir", tmp_path / "run")
     assert code == 2 and message in _one_line_error(err)
     assert not (tmp_path / "run" / "expert").exists()
+
+
+def test_a_wrapped_library_error_is_cut_to_its_first_line():
+    assert first_line(OSError("no space left\n  at line 2")) == "no space left"
+    assert first_line(RuntimeError()) == "RuntimeError"  # a message-less error still says something
 
 
 def test_missing_config_file(capsys, tmp_path):
