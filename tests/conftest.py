@@ -1,6 +1,11 @@
+import os
 from pathlib import Path
 
 import pytest
+
+# One torch thread per test process (and the processes it starts): the suite runs in two processes on
+# two cores (make test: pytest -n 2), and the tests' tiny networks gain nothing from a second thread.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -25,6 +30,39 @@ TINY = dict(
 @pytest.fixture
 def smoke_config() -> Path:
     return CONFIGS / "smoke.toml"
+
+
+@pytest.fixture(scope="session")
+def smoke_features(tmp_path_factory) -> Path:
+    """configs/smoke.toml run up to mu_E (its scripted expert, demonstrations and features: seconds),
+    once per test session. Read it as it is, or work on :func:`own_copy` of it."""
+    from irl.cli import main
+
+    run = tmp_path_factory.mktemp("smoke_features") / "run"
+    for stage in ("expert", "demos", "features"):
+        assert main([stage, "--config", str(CONFIGS / "smoke.toml"), "--run-dir", str(run)]) == 0
+    return run
+
+
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory) -> Path:
+    """The whole pipeline on configs/smoke.toml, once per test session (each xdist worker builds its
+    own). Read it as it is; a test that changes it works on :func:`own_copy` of it."""
+    from irl.cli import main
+
+    run = tmp_path_factory.mktemp("smoke") / "run"
+    assert main(["pipeline", "--config", str(CONFIGS / "smoke.toml"), "--run-dir", str(run)]) == 0
+    return run
+
+
+def own_copy(run: Path, tmp_path: Path) -> Path:
+    """A copy of a shared run folder for a test that changes it, so every test passes alone and in any
+    order (a --set override is saved into the run's config.toml)."""
+    import shutil
+
+    copy = tmp_path / "run"
+    shutil.copytree(run, copy)
+    return copy
 
 
 @pytest.fixture

@@ -11,7 +11,8 @@ from common.errors import first_line
 from irl.cli import main
 from tests.conftest import ROOT
 
-FAST_EXPERT = "[expert]\nalgo = 'scripted'\neval_episodes = 4\n[demos]\nepisodes = 4\n"
+#: One rollout process: a 4-episode stage does not repay starting workers (torch and the simulator each).
+FAST_EXPERT = "[compute]\nworkers = 1\n[expert]\nalgo = 'scripted'\neval_episodes = 4\n[demos]\nepisodes = 4\n"
 
 
 def _irl(capsys, *args):

@@ -30,11 +30,9 @@ def _through_features(run, *extra):
 
 
 @pytest.fixture(scope="module")
-def features_run(tmp_path_factory):
+def features_run(smoke_features):
     """A smoke run finished up to mu_E (scripted expert: seconds)."""
-    run = tmp_path_factory.mktemp("faults") / "base"
-    _through_features(run)
-    return run
+    return smoke_features
 
 
 @pytest.fixture(scope="module")

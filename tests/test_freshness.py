@@ -22,11 +22,9 @@ def _irl(capsys, *args):
 
 
 @pytest.fixture(scope="module")
-def learned_once(tmp_path_factory):
+def learned_once(smoke_features, tmp_path_factory):
     """A smoke run through `learn --method projection`, as in the reproduction of the stale resume."""
-    run = tmp_path_factory.mktemp("freshness") / "run"
-    for stage in ("expert", "demos", "features"):
-        assert main([stage, "--config", SMOKE, "--run-dir", str(run)]) == 0
+    run = Path(shutil.copytree(smoke_features, tmp_path_factory.mktemp("freshness") / "run"))
     assert main(["learn", "--run-dir", str(run), "--method", "projection"]) == 0
     return run
 

@@ -229,7 +229,8 @@ def test_an_imported_run_goes_through_the_pipeline_to_the_report(run_config, tmp
         assert main([stage, "--config", str(run_config), "--run-dir", str(original)]) == 0
     assert main(["demos", "--run-dir", str(original), "--export-minari", "panda/reach-run-v0"]) == 0
     source = 'demos.source="panda/reach-run-v0"'
-    assert main(["pipeline", "--config", str(run_config), "--run-dir", str(imported), "--set", source]) == 0
+    argv = ["pipeline", "--config", str(run_config), "--run-dir", str(imported), "--set", source]
+    assert main([*argv, "--set", "report.videos=1"]) == 0
     evaluation = json.loads((imported / "evaluation.json").read_text())["policies"]
     assert evaluation["expert"]["scored_on"] == "demonstrations" and evaluation["expert"]["mu_distance"] == 0
     html = (imported / "report/index.html").read_text()

@@ -21,7 +21,10 @@ from irl.cli import main
 from irl.config import PEER_ROUND_STEPS
 from tests.conftest import ROOT
 
-FAST_RUN = "[expert]\nalgo = 'scripted'\neval_episodes = 4\n[demos]\nepisodes = 4\n[evaluate]\nepisodes = 4\n"
+FAST_RUN = (
+    "[compute]\nworkers = 1\n[expert]\nalgo = 'scripted'\neval_episodes = 4\n[demos]\nepisodes = 4\n"
+    "[evaluate]\nepisodes = 4\n"
+)
 
 
 def _one_line_error(err):
@@ -71,9 +74,9 @@ def test_peers_without_the_extra_is_one_line_exit_2(tmp_path, write_config):
     run, config = tmp_path / "run", write_config(FAST_RUN)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(_hide_imitation(tmp_path)), str(ROOT)])}
     cmd = [sys.executable, "-m", "irl.cli"]
-    assert subprocess.run([*cmd, "expert", "--config", config, "--run-dir", run], env=env).returncode == 0
+    assert main(["expert", "--config", str(config), "--run-dir", str(run)]) == 0  # no peer needed here
     for stage in ("demos", "features"):
-        assert subprocess.run([*cmd, stage, "--run-dir", run], env=env).returncode == 0
+        assert main([stage, "--run-dir", str(run)]) == 0
     done = subprocess.run([*cmd, "peers", "--run-dir", run], env=env, capture_output=True, text=True)
     assert done.returncode == 2
     assert "make install-peers" in _one_line_error(done.stderr)

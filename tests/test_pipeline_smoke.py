@@ -10,7 +10,7 @@ import pytest
 
 from experts.demos import load_demos
 from irl.cli import main
-from tests.conftest import ROOT
+from tests.conftest import ROOT, own_copy
 
 ARTIFACTS = [
     "config.toml",
@@ -38,15 +38,6 @@ ARTIFACTS = [
     "report/reward_max-margin.png",
     "report/reward_projection.png",
 ]
-
-
-@pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory):
-    from tests.conftest import CONFIGS
-
-    run = tmp_path_factory.mktemp("smoke") / "run"
-    assert main(["pipeline", "--config", str(CONFIGS / "smoke.toml"), "--run-dir", str(run)]) == 0
-    return run
 
 
 def test_every_artifact_exists(smoke_run):
@@ -108,24 +99,12 @@ def test_report_table_lists_every_policy(smoke_run):
     assert re.search(r"\| 1\.000 \(0\.\d{3}-1\.000\) \|", expert_row)
     assert html.count("data:image/png;base64,") == 7 and "<table>" in html  # 5 figures, 2 reward maps
     assert "Reward heat map, max-margin: the recovered reward (mean w)" in html
-    # [report] videos = 1 in the smoke config: one clip each of expert, BC and the two mixtures.
-    assert html.count("data:image/gif;base64,") == 4 and "<h2>Rollout clips</h2>" in html
-    assert "![bc: evaluation episode 1](clip_bc.gif)" in markdown
+    assert "data:image/gif" not in html and "Rollout clips" not in html  # [report] videos = 0 there
     assert "stable-baselines3 2.9.2" in markdown and "[irl]" in markdown
 
 
-def _own_copy(smoke_run, tmp_path):
-    """A copy of the shared smoke run for a test that changes it, so every test passes alone and in any
-    order (a --set override is saved into the run's config.toml)."""
-    import shutil
-
-    run = tmp_path / "run"
-    shutil.copytree(smoke_run, run)
-    return run
-
-
 def test_rerun_is_a_no_op_and_an_irl_edit_reruns_only_what_follows(smoke_run, tmp_path, capsys):
-    smoke_run = _own_copy(smoke_run, tmp_path)
+    smoke_run = own_copy(smoke_run, tmp_path)
     capsys.readouterr()
     assert main(["pipeline", "--run-dir", str(smoke_run)]) == 0
     err = capsys.readouterr().err
@@ -157,7 +136,7 @@ def test_rerun_is_a_no_op_and_an_irl_edit_reruns_only_what_follows(smoke_run, tm
 
 
 def test_a_report_edit_redraws_from_every_evaluated_path_without_reevaluating(smoke_run, tmp_path, capsys):
-    smoke_run = _own_copy(smoke_run, tmp_path)
+    smoke_run = own_copy(smoke_run, tmp_path)
     with np.load(smoke_run / "evaluation_paths.npz") as paths:
         assert paths["expert/achieved_goal"].shape == (16, 51, 3)  # every evaluation episode is kept
     evaluated = (smoke_run / "evaluation.json").stat().st_mtime_ns
@@ -171,8 +150,14 @@ def test_a_report_edit_redraws_from_every_evaluated_path_without_reevaluating(sm
     assert "random pi^(0) included" in markdown and "apprentices pi^(1..n) only" in markdown
 
 
-def test_videos_0_leaves_the_clips_out(smoke_run, tmp_path):
-    smoke_run = _own_copy(smoke_run, tmp_path)
+def test_videos_film_each_policys_clips_and_0_leaves_them_out(smoke_run, tmp_path):
+    smoke_run = own_copy(smoke_run, tmp_path)
+    assert main(["report", "--run-dir", str(smoke_run), "--set", "report.videos=1"]) == 0
+    html = (smoke_run / "report/index.html").read_text()
+    markdown = (smoke_run / "report/report.md").read_text()
+    # One clip each of expert, BC and the two mixtures.
+    assert html.count("data:image/gif;base64,") == 4 and "<h2>Rollout clips</h2>" in html
+    assert "![bc: evaluation episode 1](clip_bc.gif)" in markdown
     assert (smoke_run / "report/clip_max-margin_mixture.gif").is_file()
     assert main(["report", "--run-dir", str(smoke_run), "--set", "report.videos=0"]) == 0
     html = (smoke_run / "report/index.html").read_text()
@@ -206,24 +191,8 @@ def test_both_methods_share_the_first_apprentice_and_the_random_policys_mu(smoke
         assert evaluation["max-margin/apprentice_1"][key] == evaluation["projection/apprentice_1"][key]
 
 
-def test_a_forced_learn_redoes_the_shared_work_too(tmp_path):
-    from tests.conftest import CONFIGS
-
-    run = tmp_path / "run"
-    assert (
-        main(
-            [
-                "pipeline",
-                "--config",
-                str(CONFIGS / "smoke.toml"),
-                "--run-dir",
-                str(run),
-                "--set",
-                "irl.max_iterations=1",
-            ]
-        )
-        == 0
-    )
+def test_a_forced_learn_redoes_the_shared_work_too(smoke_run, tmp_path):
+    run = own_copy(smoke_run, tmp_path)
 
     def shared_files():
         return {
@@ -231,12 +200,13 @@ def test_a_forced_learn_redoes_the_shared_work_too(tmp_path):
         }
 
     before = shared_files()
-    assert len(before) == 3  # mu of the random policy, the first apprentice and its mu
+    assert len(before) >= 3  # mu of the random policy, the first apprentice and its mu, ...
     assert main(["learn", "--run-dir", str(run), "--method", "max-margin", "--force"]) == 0
     history = json.loads((run / "irl/max-margin/history.json").read_text())
     assert history["iterations"][1]["metrics"]["shared"] is False  # retrained, not taken from shared/
     after = shared_files()
-    assert set(after) == set(before) and all(after[f] > before[f] for f in before)  # every entry redone
+    # Every entry the loop needs is redone, none is kept from before (the rest were the other method's).
+    assert len(after) >= 3 and set(after) <= set(before) and all(after[f] > before[f] for f in after)
 
 
 def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches_the_report(
@@ -245,7 +215,7 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
     from irl.pipeline.history import load_history, transfer_weights
     from irl.pipeline.rundir import TRUE_REWARD_AGENT
 
-    run = _own_copy(smoke_run, tmp_path)
+    run = own_copy(smoke_run, tmp_path)
     envs = 'transfer.envs=["PandaReach-v3", "PandaReachJoints-v3"]'
     tiny = ["--set", "transfer.timesteps=120", "--set", envs]
     assert main(["transfer", "--run-dir", str(run), *tiny]) == 0
@@ -285,22 +255,27 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
     ] * 3
 
 
+def test_a_start_box_the_arm_cannot_reach_is_refused_before_any_training(smoke_run, tmp_path, capsys):
+    run = own_copy(smoke_run, tmp_path)
+    unreachable = "transfer.start_box=[[-0.08, -0.1, 0.12], [0.9, 0.1, 0.28]]"
+    capsys.readouterr()
+    assert main(["transfer", "--run-dir", str(run), "--set", "transfer.algo=tqc", "--set", unreachable]) == 2
+    error = capsys.readouterr().err
+    assert "the arm cannot reach [0.9" in error and "shrink the box" in error and "Traceback" not in error
+    assert not (run / "transfer").exists()  # refused before any training
+
+
+@pytest.mark.slow
 def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, tmp_path, capsys):
     """[transfer] algo, joint_angles and start_box reach the agents; the yardstick alone (recovered =
     false) needs no method's agent, and the same yardstick is reused once the methods' agents join."""
     from experts.training import load_model
 
-    run = _own_copy(smoke_run, tmp_path)
+    run = own_copy(smoke_run, tmp_path)
     box = "transfer.start_box=[[-0.08, -0.1, 0.12], [0.12, 0.1, 0.28]]"
-    unreachable = "transfer.start_box=[[-0.08, -0.1, 0.12], [0.9, 0.1, 0.28]]"
     options = ["transfer.timesteps=120", 'transfer.envs=["PandaReach-v3", "PandaReachJoints-v3"]']
     options += ["transfer.algo=tqc", "transfer.joint_angles=true", box]
     sets = [part for option in options for part in ("--set", option)]
-    capsys.readouterr()
-    assert main(["transfer", "--run-dir", str(run), *sets, "--set", unreachable]) == 2
-    error = capsys.readouterr().err
-    assert "the arm cannot reach [0.9" in error and "shrink the box" in error and "Traceback" not in error
-    assert not (run / "transfer").exists()  # refused before any training
     assert main(["transfer", "--run-dir", str(run), *sets, "--set", "transfer.recovered=false"]) == 0
     results = json.loads((run / "transfer/results.json").read_text())
     assert (results["algo"], results["joint_angles"], len(results["start_box"])) == ("tqc", True, 2)
@@ -331,12 +306,13 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
     assert "with starts drawn in the box, in PandaReach-v3, as they are: bc " in markdown
 
 
+@pytest.mark.slow
 def test_fine_tuned_transfer_starts_from_the_envs_task_only_agent(smoke_run, tmp_path, capsys):
     import torch
 
     from experts.training import load_model
 
-    run = _own_copy(smoke_run, tmp_path)
+    run = own_copy(smoke_run, tmp_path)
     sets = ["--set", "transfer.timesteps=120", "--set", 'transfer.envs=["PandaReach-v3"]']
     assert main(["transfer", "--run-dir", str(run), *sets, "--set", "transfer.fine_tune=true"]) == 0
     results = json.loads((run / "transfer/results.json").read_text())
@@ -369,8 +345,9 @@ def test_fine_tuned_transfer_starts_from_the_envs_task_only_agent(smoke_run, tmp
     assert "fine-tuned on the recovered rewards: max-margin in PandaReach-v3 " in markdown
 
 
+@pytest.mark.slow
 def test_fresh_false_trains_the_fine_tunes_alone(smoke_run, tmp_path, capsys):
-    run = _own_copy(smoke_run, tmp_path)
+    run = own_copy(smoke_run, tmp_path)
     sets = ['transfer.envs=["PandaReach-v3"]', "transfer.timesteps=120", "transfer.fine_tune=true"]
     sets += ["transfer.fresh=false"]
     assert main(["transfer", "--run-dir", str(run), *[a for s in sets for a in ("--set", s)]]) == 0
@@ -400,7 +377,7 @@ def test_fresh_false_trains_the_fine_tunes_alone(smoke_run, tmp_path, capsys):
 def test_a_bad_given_fine_tune_source_is_one_line_and_exit_2_before_any_training(
     smoke_run, tmp_path, capsys, sets, message
 ):
-    run = _own_copy(smoke_run, tmp_path)
+    run = own_copy(smoke_run, tmp_path)
     mine = run / "irl/max-margin/iter_001/apprentice.zip"  # a TD3 agent of PandaReach-v3, layers [16]
     defaults = [
         'transfer.envs=["PandaReach-v3"]',
@@ -414,8 +391,9 @@ def test_a_bad_given_fine_tune_source_is_one_line_and_exit_2_before_any_training
     assert not (run / "transfer").exists()
 
 
+@pytest.mark.slow
 def test_a_given_agent_takes_the_task_only_agents_place_as_the_fine_tunes_start(smoke_run, tmp_path, capsys):
-    run = _own_copy(smoke_run, tmp_path)
+    run = own_copy(smoke_run, tmp_path)
     mine = tmp_path / "mine.zip"
     mine.write_bytes((run / "irl/max-margin/iter_002/apprentice.zip").read_bytes())
     sets = ['transfer.envs=["PandaReach-v3"]', "transfer.timesteps=120", "transfer.fine_tune=true"]
@@ -523,7 +501,7 @@ def test_methods_side_by_side_give_the_histories_of_a_sequential_run(smoke_run, 
     apprentice; every iteration (w, mu, the apprentice's training) and mixture is the sequential one."""
     import shutil
 
-    run = _own_copy(smoke_run, tmp_path)
+    run = own_copy(smoke_run, tmp_path)
     shutil.rmtree(run / "irl")
     for stamp in (run / "stamps").glob("learn-*.json"):
         stamp.unlink()
@@ -559,7 +537,7 @@ def test_an_apprentice_outside_its_mixture_is_scored_on_its_mu_episodes_unless_a
 ):
     from experts.episodes import load_episodes
 
-    run = _own_copy(smoke_run, tmp_path)
+    run = own_copy(smoke_run, tmp_path)
     before = json.loads((run / "evaluation.json").read_text())["policies"]
     history_file = run / "irl/max-margin/history.json"
     history = json.loads(history_file.read_text())

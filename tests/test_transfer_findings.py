@@ -29,8 +29,18 @@ def test_a_failed_yardstick_labels_its_condition_learner_limited():
         "as they are in PandaReach-v3: BC 0.400 (0.300-0.500); max-margin/mixture 0.900 (0.800-1.000) is "
         "above it.",
         "fresh agents in PandaReachJoints-v3: learner-limited (the yardstick's IQM success 0.500 "
-        "(0.300-0.700) is below 0.9); the recovered rewards' agents there are not read as their failure.",
+        "(0.300-0.700) is not clearly above 0.9); the recovered rewards' agents there are not read as "
+        "their failure.",
     ]
+
+
+def test_learner_limited_is_a_yardstick_interval_reaching_below_0_9():
+    from irl.report.sweep_report import learner_limited
+
+    # Joint control on the reported seeds 10-12 (docs/findings.md): IQM 0.902, interval 0.825-0.945.
+    assert learner_limited({"iqm": 0.902, "iqm_ci95": [0.825, 0.945]})
+    assert not learner_limited({"iqm": 0.97, "iqm_ci95": [0.92, 1.0]})
+    assert learner_limited({"iqm": 0.85, "iqm_ci95": None}) and not learner_limited({"iqm": 0.95})
 
 
 def _styled(success, violation):

@@ -105,9 +105,18 @@ seed: {_cell(summary["wall_s"], "mean", 1)} (means with 95% CI).</p>
     )
 
 
-#: A yardstick (the learner on the true reward) whose IQM success over seeds is below this leaves its
-#: condition learner-limited: the recovered rewards' agents there measure the learner, not the reward.
+#: The one rule for "learner-limited", in the report and the docs alike: a condition whose yardstick
+#: (the learner on the true reward) is not clearly above this success, the lower end of the 95% interval
+#: of its IQM over seeds below it. The recovered rewards' agents there measure the learner, not the reward.
 YARDSTICK_WORKS = 0.9
+
+
+def learner_limited(yardstick_success: dict[str, Any]) -> bool:
+    """Whether a yardstick's success (IQM over seeds with its interval) leaves its condition
+    learner-limited: the interval's lower end (the IQM itself where a single seed gives none) below
+    :data:`YARDSTICK_WORKS`."""
+    ci = yardstick_success.get("iqm_ci95")
+    return (yardstick_success["iqm"] if ci is None else ci[0]) < YARDSTICK_WORKS
 
 
 def transfer_findings(transfer: dict[str, Any]) -> list[str]:
@@ -122,11 +131,11 @@ def transfer_findings(transfer: dict[str, Any]) -> list[str]:
             if reached is None:
                 continue
             label = f"{start} agents in {env}"
-            if reached["iqm"] < YARDSTICK_WORKS:
+            if learner_limited(reached):
                 sentences.append(
-                    f"{label}: learner-limited (the yardstick's IQM success {_cell(reached, 'iqm')} is "
-                    f"below {YARDSTICK_WORKS:g}); the recovered rewards' agents there are not read as "
-                    "their failure."
+                    f"{label}: learner-limited (the yardstick's IQM success {_cell(reached, 'iqm')} is not "
+                    f"clearly above {YARDSTICK_WORKS:g}); the recovered rewards' agents there are not read "
+                    "as their failure."
                 )
                 continue
             verdicts = []
