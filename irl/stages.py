@@ -103,8 +103,10 @@ def _task_only_files(config: Config, paths: RunPaths) -> tuple[Path, ...]:
     return (paths.task_only_metrics,) + ((paths.task_only_model,) if config.run_style.active else ())
 
 
-def _history(paths: RunPaths, method: str) -> tuple[Path, ...]:
-    return (paths.history(method),)
+def _method_outputs(paths: RunPaths, method: str) -> tuple[Path, ...]:
+    """One method's loop: its history and its folder, every iteration file in it digested (a changed,
+    emptied or deleted one makes the stage stale)."""
+    return (paths.history(method), paths.method_dir(method))
 
 
 def _every_method(method_outputs: Callable[[RunPaths, str], tuple[Path, ...]]) -> Files:
@@ -194,10 +196,10 @@ STAGES: tuple[Stage, ...] = (
         "run the IRL loop of each method (resumable)",
         _load_learn,
         sections=("run", "expert.style", "style", "demos.goal_region", "features", "irl", "apprentice"),
-        outputs=_every_method(_history),
+        outputs=_every_method(_method_outputs),
         target="irl/summary.json",
         needs=("features",),
-        method_outputs=_history,
+        method_outputs=_method_outputs,
         load_side_by_side=_load_learn_side_by_side,
     ),
     Stage(

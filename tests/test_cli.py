@@ -12,7 +12,9 @@ from irl.cli import main
 from tests.conftest import ROOT
 
 #: One rollout process: a 4-episode stage does not repay starting workers (torch and the simulator each).
-FAST_EXPERT = "[compute]\nworkers = 1\n[expert]\nalgo = 'scripted'\neval_episodes = 4\n[demos]\nepisodes = 4\n"
+FAST_EXPERT = (
+    "[compute]\nworkers = 1\n[expert]\nalgo = 'scripted'\neval_episodes = 4\n[demos]\nepisodes = 4\n"
+)
 
 
 def _irl(capsys, *args):

@@ -12,9 +12,10 @@ from experts.policies import Cloned, PolicySpec, Saved
 from experts.seeding import Stream, episode_seeds
 from irl.config import Config
 from irl.pipeline.evaluate import mixture_choice
+from irl.pipeline.records import expert_policy
 from irl.pipeline.rundir import RunPaths
 from irl.pipeline.schemas import HistoryRecord
-from irl.pipeline.wiring import expert_policy, rollout_runner
+from irl.pipeline.wiring import rollout_runner
 
 
 def shots(

@@ -6,8 +6,9 @@ from experts.seeding import Stream, episode_seeds
 from irl.config import Config
 from irl.pipeline.freshness import Log
 from irl.pipeline.job import StageJob
+from irl.pipeline.records import expert_policy
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import expert_policy, rollout_runner
+from irl.pipeline.wiring import rollout_runner
 
 
 def run_demos(job: StageJob) -> None:

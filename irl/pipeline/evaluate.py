@@ -21,10 +21,10 @@ from irl.maths.style import summarise_style
 from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history
 from irl.pipeline.job import StageJob
-from irl.pipeline.records import load_expert_features, load_expert_metrics
+from irl.pipeline.records import expert_policy, load_expert_features, load_expert_metrics
 from irl.pipeline.rundir import RunPaths
 from irl.pipeline.schemas import EvaluationRecord, HistoryRecord
-from irl.pipeline.wiring import expert_policy, feature_map_of, features_of, rollout_runner
+from irl.pipeline.wiring import feature_map_of, features_of, rollout_runner
 
 
 def mixture_draw(lam: np.ndarray, episodes: int, rng: Any) -> np.ndarray:

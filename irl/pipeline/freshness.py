@@ -36,8 +36,22 @@ class StageFiles:
 
 def digests(files: tuple[Path, ...], root: Path) -> Digests:
     """SHA-256 of each file (None where missing), keyed by its path inside the run folder, or by its
-    absolute path for one outside it (an imported dataset)."""
-    return {_key(p, root): file_digest(p) for p in files}
+    absolute path for one outside it (an imported dataset). A folder stands for every file it holds
+    (see :func:`folder_files`), listed when the digests are taken: a file deleted since is a key fewer."""
+    found: Digests = {}
+    for path in files:
+        for file in folder_files(path) if path.is_dir() else (path,):
+            found[_key(file, root)] = file_digest(file)
+    return found
+
+
+def folder_files(folder: Path) -> list[Path]:
+    """Every file below ``folder``, but those of temporary (dot-named) files and folders, in order."""
+    return sorted(
+        p
+        for p in folder.rglob("*")
+        if p.is_file() and not any(part.startswith(".") for part in p.relative_to(folder).parts)
+    )
 
 
 def _key(path: Path, root: Path) -> str:

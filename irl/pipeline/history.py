@@ -1,19 +1,24 @@
 """Iteration folders and ``history.json`` of an IRL run: writing them and reading them back checked."""
 
+import json
 import re
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from common.errors import UserError
-from common.files import publish_folder, read_json, write_json
+from common.files import file_digest, publish_folder, read_json, write_json
 from common.records import read_record_file
 from irl.maths.iteration import Iteration
 from irl.pipeline.schemas import HistoryRecord
 
 ITERATION_DIR = re.compile(r"iter_(\d{3})")
+#: Each iteration folder's list of its files and their SHA-256, written last before the folder is
+#: published: a file changed, emptied or deleted since marks the iteration damaged, and it is redone.
+MANIFEST = "files.json"
 
 
 def iteration_to_json(iteration: Iteration) -> dict[str, Any]:
@@ -33,23 +38,45 @@ def commit_iteration(staging: Path, final: Path, iteration: Iteration) -> None:
     write_json(staging / "w.json", {"w": record["w"], "t": record["t"]})
     write_json(staging / "mu.json", {"mu": record["mu"], "mu_stderr": record["mu_stderr"]})
     write_json(staging / "metrics.json", record["metrics"])
+    files = sorted(p.name for p in staging.iterdir() if p.is_file())
+    write_json(staging / MANIFEST, {name: file_digest(staging / name) for name in files})
     publish_folder(staging, final)
 
 
-def load_iterations(method_dir: Path, k: int) -> list[Iteration]:
-    """Finished iterations 0, 1, ... of an interrupted run, up to the first gap. Folders after a gap
-    are removed: the iterations they hold will be redone."""
+def load_iterations(method_dir: Path, k: int, log: Callable[[str], None]) -> list[Iteration]:
+    """Finished iterations 0, 1, ... of an interrupted run, up to the first gap or damaged iteration
+    (a file of it changed, emptied or deleted since it was written). Folders from there on are removed:
+    the iterations they hold will be redone."""
     found = sorted(
         int(m.group(1)) for p in method_dir.glob("iter_*") if (m := ITERATION_DIR.fullmatch(p.name))
     )
     iterations: list[Iteration] = []
     for index in found:
         folder = method_dir / f"iter_{index:03d}"
-        if index != len(iterations):
+        damage = None if index != len(iterations) else damaged_file(folder)
+        if damage is not None:
+            log(f"{damage} is missing or not as written; redoing the loop from iteration {index}")
+        if index != len(iterations) or damage is not None:
             shutil.rmtree(folder)
             continue
         iterations.append(_load_iteration(folder, index, k))
     return iterations
+
+
+def damaged_file(folder: Path) -> Path | None:
+    """The first file of an iteration folder that is not as its manifest recorded (the manifest itself
+    where it is missing or unreadable, as in a folder of an older layout); None when it is whole."""
+    manifest = folder / MANIFEST
+    try:
+        recorded = json.loads(manifest.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return manifest
+    if not isinstance(recorded, dict):
+        return manifest
+    for name, digest in recorded.items():
+        if file_digest(folder / name) != digest:
+            return folder / name
+    return None
 
 
 def _vector(value: Any, k: int, where: str) -> np.ndarray:

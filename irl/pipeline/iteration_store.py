@@ -5,6 +5,7 @@ renamed onto ``irl/<method>/iter_NNN`` in one step, so a folder that exists is c
 """
 
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,12 +33,13 @@ class IterationStore:
         self.paths, self.method = paths, method
         self.pending: dict[int, Pending] = {}
 
-    def resume(self, inputs: Digests, force: bool, k: int) -> list[Iteration]:
+    def resume(self, inputs: Digests, force: bool, k: int, log: Callable[[str], None]) -> list[Iteration]:
         """The finished iterations that may be reused: only those computed from identical inputs.
 
         An iteration depends on the learn parameters and on mu_E as much as on its predecessors, so the
         method folder records the digests of the stage's inputs (``params/learn.toml`` and
-        ``expert_features.json``); any difference (or ``--force``) starts the method afresh.
+        ``expert_features.json``); any difference (or ``--force``) starts the method afresh. A damaged
+        iteration (a file not as written) is redone with every one after it.
         """
         method_dir, record = self.paths.method_dir(self.method), self.paths.method_inputs(self.method)
         inputs = {**inputs, "layout": str(ARTIFACT_LAYOUT)}  # an older layout's iterations lack files
@@ -47,7 +49,7 @@ class IterationStore:
         write_json(record, inputs)
         self.paths.history(self.method).unlink(missing_ok=True)  # stale until this run finishes
         remove_leftovers(method_dir)
-        return load_iterations(method_dir, k)
+        return load_iterations(method_dir, k, log)
 
     def staging(self, index: int) -> Pending:
         if index not in self.pending:

@@ -75,7 +75,7 @@ def _run_loop(job: StageJob, expert: dict[str, Any], max_iterations: int) -> Loo
     mu_expert = np.asarray(expert["mu"], dtype=np.float64)
     store = IterationStore(paths, method)
     steps = ApprenticeSteps(config, method, mu_expert, store, log)
-    done = store.resume(job.inputs, job.force, steps.feature_map.dim)
+    done = store.resume(job.inputs, job.force, steps.feature_map.dim, lambda m: log(f"learn {method}: {m}"))
     steps.shared = SharedWork(paths.root / "irl", job.inputs, job.force)
     steps.apprentice_mus = {it.index: it.mu for it in done if it.index >= 1}
     if done:

@@ -1,7 +1,7 @@
 """Reading earlier stages' artifacts back, checked against the run's config."""
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -12,6 +12,9 @@ from irl.config import Config
 from irl.pipeline.rundir import RunPaths
 from irl.pipeline.schemas import EvaluationRecord, ExpertMetrics, PeerResults, TransferResults
 from irl.pipeline.wiring import feature_map_of
+
+if TYPE_CHECKING:
+    from experts.policies import PolicySpec
 
 
 def require(path: Path, stage: str) -> None:
@@ -65,3 +68,12 @@ def load_peer_results(paths: RunPaths) -> PeerResults | None:
     if not paths.peers_results.is_file():
         return None
     return read_record_file(PeerResults, paths.peers_results, "peer results", "peers")
+
+
+def expert_policy(config: Config, paths: RunPaths) -> "PolicySpec":
+    """The expert as a policy spec: the scripted controller (with the run's style) or the SB3 model."""
+    from experts.policies import Saved, Scripted
+
+    if load_expert_metrics(paths).algo == "scripted":
+        return Scripted(config.expert.scripted_gain, config.run_style)
+    return Saved(paths.expert_model)

@@ -15,11 +15,9 @@ import numpy as np
 from experts.episodes import Episodes
 from features import FeatureMap, LinearReward, get_feature_map
 from irl.config import JOINT_CONTROL_ENVS, AgentConfig, Config
-from irl.pipeline.rundir import RunPaths
 
 if TYPE_CHECKING:
     from experts.envs import EnvVariant
-    from experts.policies import PolicySpec
     from experts.rollouts import RolloutRunner
     from experts.training import AgentSettings
 
@@ -102,16 +100,6 @@ def one_rollout_pool() -> Iterator[None]:
         if _shared.runner is not None:
             _shared.runner.close()
         _shared.active, _shared.runner = False, None
-
-
-def expert_policy(config: Config, paths: RunPaths) -> "PolicySpec":
-    """The expert as a policy spec: the scripted controller (with the run's style) or the SB3 model."""
-    from experts.policies import Saved, Scripted
-    from irl.pipeline.records import load_expert_metrics
-
-    if load_expert_metrics(paths).algo == "scripted":
-        return Scripted(config.expert.scripted_gain, config.run_style)
-    return Saved(paths.expert_model)
 
 
 def features_of(episodes: Episodes, feature_map: FeatureMap) -> np.ndarray:
