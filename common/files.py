@@ -145,6 +145,17 @@ def content_key(record: Any) -> str:
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
 
 
+def finished_with_key(folder: Path, key: str, what: str, stage: str) -> Any | None:
+    """``folder/metrics.json`` where the work in ``folder`` was finished from exactly ``key`` (the
+    content key it recorded there), else None: finished work is reused only when all it depends on is
+    equal. A damaged file is a one-line error naming ``stage``."""
+    metrics = folder / "metrics.json"
+    if not metrics.is_file():
+        return None
+    done = read_json(metrics, what, stage)
+    return done if isinstance(done, dict) and done.get("key") == key else None
+
+
 def remove_leftovers(directory: Path) -> None:
     """Delete temporary files and folders a killed process left behind."""
     for leftover in directory.glob(".*.tmp"):

@@ -27,8 +27,8 @@ def configuration_markdown() -> str:
     lines = [
         "# Configuration reference",
         "",
-        "Generated from the config schema (`irl/config.py`) by `make generated`; `irl --help` prints the",
-        "same keys. Every key is validated on load; set one in the TOML file or with",
+        "Generated from the config schema (`irl/config/sections.py`) by `make generated`; `irl --help`",
+        "prints the same keys. Every key is validated on load; set one in the TOML file or with",
         "`--set section.key=value`. Each stage's parameter file (`runs/<name>/params/<stage>.toml`) holds",
         "the sections it reads, so a change reruns only the stages that read it and those after them.",
     ]

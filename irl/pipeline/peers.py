@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from common.files import content_key, file_digest, read_json, staged_folder, write_json
+from common.files import content_key, file_digest, finished_with_key, staged_folder, write_json
 from common.records import write_record
 from experts.adversarial import PeerSettings, require_imitation, train_peer, train_yardstick
 from experts.demos import load_demos
@@ -75,11 +75,9 @@ def _train_and_score(
     import torch
 
     folder, key = paths.peer(method), _key(config, paths, method)
-    if (folder / "metrics.json").is_file():
-        done = read_json(folder / "metrics.json", "peer metrics", "peers --force")
-        if done.get("key") == key:
-            log(f"peers: {method}: finished earlier; reused")
-            return list(done["agents"])
+    if (done := finished_with_key(folder, key, "peer metrics", "peers --force")) is not None:
+        log(f"peers: {method}: finished earlier; reused")
+        return list(done["agents"])
     budgets = tuple(config.peers.budgets)
     seed = derived_seed(config.peers.seed, f"peers/{method}")
     settings = PeerSettings(method, budgets, config.features.gamma, seed, config.peers.generator)

@@ -42,7 +42,14 @@ from typing import Any
 import numpy as np
 
 from common.errors import UserError
-from common.files import content_key, copy_file, file_digest, read_json, staged_folder, write_json
+from common.files import (
+    content_key,
+    copy_file,
+    file_digest,
+    finished_with_key,
+    staged_folder,
+    write_json,
+)
 from common.records import write_record
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, transfer_seed
@@ -126,11 +133,9 @@ def _train_and_score(
     cfg, run, env_id = config.transfer, config.run, runner.env_id
     folder = paths.transfer_agent(agent.name, env_id)
     key = _agent_key(config, agent, env_id, None if source is None else source["key"])
-    if (folder / "metrics.json").is_file():
-        done = read_json(folder / "metrics.json", "transfer metrics", "transfer --force")
-        if done.get("key") == key:
-            log(f"transfer: {agent.name} in {env_id}: finished earlier; reused")
-            return done
+    if (done := finished_with_key(folder, key, "transfer metrics", "transfer --force")) is not None:
+        log(f"transfer: {agent.name} in {env_id}: finished earlier; reused")
+        return done
     reward = None if agent.w is None else LinearReward.for_apprentice(feature_map_of(config), agent.w)
     settings = dataclasses.replace(
         agent_settings(config.apprentice, config.features.gamma),
@@ -256,11 +261,9 @@ def _given_source(config: Config, paths: RunPaths, runner: RolloutRunner, log: L
             "region": config.demos.goal_region,
         }
     )
-    if (folder / "metrics.json").is_file():
-        done = read_json(folder / "metrics.json", "transfer metrics", "transfer --force")
-        if done.get("key") == key:
-            log(f"transfer: {path} in {env_id}: taken earlier; reused")
-            return done
+    if (done := finished_with_key(folder, key, "transfer metrics", "transfer --force")) is not None:
+        log(f"transfer: {path} in {env_id}: taken earlier; reused")
+        return done
     log(f"transfer: {path} in {env_id}: the agent to fine-tune, scored as it is")
     with staged_folder(folder) as staging:
         copy_file(path, staging / "model.zip")

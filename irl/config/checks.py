@@ -1,0 +1,84 @@
+"""Checks across sections: a style its feature map can express, goals a region leaves, fine-tune settings
+that agree, something for `irl peers` to train."""
+
+import numpy as np
+
+from common.errors import UserError
+from features.maps import MAP_STYLE, READABLE_ENVS
+from features.styles import GOAL_HIGH, GOAL_LOW
+from irl.config.sections import Config
+
+
+def check_across_sections(config: Config, source: str) -> None:
+    """Every check that reads more than one section; a problem raises :class:`UserError`."""
+    _check_style(config, source)
+    _check_goals(config, source)
+    _check_fine_tune(config, source)
+    if not config.peers.methods and not config.peers.yardstick:
+        raise UserError(
+            f"{source}: peers.methods is empty and peers.yardstick false: `irl peers` has nothing to train"
+        )
+
+
+def _check_fine_tune(config: Config, source: str) -> None:
+    """The fine-tune settings agree: the fine-tunes alone (fresh = false) need fine_tune on; a given
+    fine-tune source is one env's agent, read only with fine_tune on (the file itself is checked by the
+    transfer stage, before any training)."""
+    cfg = config.transfer
+    if not cfg.fresh and not cfg.fine_tune:
+        raise UserError(
+            f"{source}: transfer.fresh = false leaves only the fine-tunes, and transfer.fine_tune = false "
+            "trains none; set transfer.fine_tune = true or transfer.fresh = true"
+        )
+    if not cfg.fine_tune_from:
+        return
+    if not cfg.fine_tune:
+        raise UserError(
+            f"{source}: transfer.fine_tune_from is read only with transfer.fine_tune = true; set it"
+        )
+    if len(cfg.envs) != 1:
+        raise UserError(
+            f"{source}: transfer.fine_tune_from is an agent of one env, and transfer.envs = {cfg.envs}; "
+            "list that env alone"
+        )
+
+
+def _check_goals(config: Config, source: str) -> None:
+    """A goal region must hold goals (with the style's filter); transfer envs must be readable by phi."""
+    keep = config.demo_goal_filter()
+    if config.demo_region is not None and config.demos.imported:
+        raise UserError(
+            f"{source}: demos.goal_region draws the expert's demonstration goals, and demos.source = "
+            f"{config.demos.source!r} imports them; set one of them back (goal_region = 'none')"
+        )
+    if config.demo_region is not None:
+        goals = np.random.default_rng(0).uniform(GOAL_LOW, GOAL_HIGH, size=(2000, 3))
+        share = float(np.mean([bool(keep(g)) for g in goals]))
+        if share < 0.01:
+            raise UserError(
+                f"{source}: demos.goal_region = {config.demos.goal_region!r} leaves (almost) no goal of the "
+                "workspace (x and y in [-0.15, 0.15], z in [0, 0.3] m) for the demonstrations; widen it"
+            )
+    for env in config.transfer.envs:
+        if env not in READABLE_ENVS:
+            raise UserError(
+                f"{source}: transfer.envs: feature map {config.features.map!r} reads the end-effector's "
+                f"offset to a goal, and the goal space of {env!r} is not that (or it is no panda-gym "
+                f"env); use envs of {', '.join(READABLE_ENVS)}"
+            )
+
+
+def _check_style(config: Config, source: str) -> None:
+    """A style needs a feature map that can express it and a geometry an expert can keep."""
+    style, feature_map = config.expert.style, config.features.map
+    if not config.run_style.active:
+        return
+    if MAP_STYLE.get(feature_map) != style:
+        needed = next(m for m, s in MAP_STYLE.items() if s == style)
+        raise UserError(
+            f"{source}: features.map = {feature_map!r} cannot express expert.style = {style!r}; "
+            f"use features.map = {needed!r}"
+        )
+    problem = config.run_style.feasibility_problem()
+    if problem is not None:
+        raise UserError(f"{source}: {problem}")

@@ -1,0 +1,415 @@
+"""The thirteen sections of a run's configuration, one dataclass each, and the :class:`Config` of them."""
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import tomli_w
+
+from features import FEATURE_MAPS
+from features.regions import AllOf, GoalRegion
+from features.styles import STYLES, Style, StyleGeometry
+from irl.config.fields import choice, non_negative, open_unit, positive, positive_int, spec
+from irl.maths.methods import METHODS
+
+SUPPORTED_ENVS = ("PandaReach-v3", "PandaReachDense-v3")
+RL_ALGOS = ("td3", "ddpg")
+HER_STRATEGIES = ("future", "final", "episode")
+NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
+TRANSFER_REWARDS = ("mean", "largest-lambda", "last")
+TRANSFER_ALGOS = ("td3", "ddpg", "sac", "tqc")  # experts.training.ALGORITHMS, each with HER
+JOINT_CONTROL_ENVS = ("PandaReachJoints-v3", "PandaReachJointsDense-v3")
+EVALUATED_APPRENTICES = ("mixtures", "all")
+PEER_METHODS = ("gail", "airl")  # the adversarial learners of experts.adversarial
+PEER_GENERATORS = ("ppo", "sac")
+PEER_ROUND_STEPS = 2048  # experts.adversarial.ROUND_STEPS: a budget below one round trains nothing
+
+
+@dataclass
+class RunConfig:
+    """[run]: what every stage shares."""
+
+    seed: int = spec(0, "an integer >= 0", lambda v: v >= 0, "root seed of every random stream")
+    env_id: str = choice("PandaReach-v3", SUPPORTED_ENVS, "panda-gym task")
+    horizon: int = positive_int(50, "fixed episode length T; success never ends an episode")
+
+
+@dataclass
+class ComputeConfig:
+    """[compute]: how the work is spread; changing it never changes a result, so no stage reruns."""
+
+    workers: int = positive_int(2, "processes that share rollouts (feature expectations, evaluation)")
+    method_processes: int = positive_int(
+        1, "IRL methods learned side by side, one process each, after the work they share"
+    )
+
+
+@dataclass
+class AgentConfig:
+    """Hyperparameters of an SB3 off-policy learner with HER (shared by expert and apprentice)."""
+
+    algo: str = choice("td3", RL_ALGOS, "SB3 algorithm")
+    timesteps: int = positive_int(5000, "env steps of training")
+    learning_rate: float = positive(1e-3, "Adam learning rate")
+    batch_size: int = positive_int(256, "minibatch size")
+    tau: float = open_unit(0.05, "target-network Polyak coefficient")
+    net_arch: list[int] = spec(
+        [64, 64], "a non-empty list of integers >= 1", lambda v: bool(v) and min(v) >= 1, "hidden layers"
+    )
+    buffer_size: int = positive_int(100_000, "replay buffer capacity")
+    learning_starts: int = positive_int(200, "env steps collected before the first update")
+    her_strategy: str = choice("future", HER_STRATEGIES, "HER goal-selection strategy")
+    her_k: int = positive_int(4, "relabelled goals per real transition")
+    noise: str = choice("gaussian", NOISE_TYPES, "exploration noise process")
+    noise_sigma: float = spec(0.1, "a number >= 0", lambda v: v >= 0, "exploration noise scale")
+
+
+@dataclass
+class ExpertConfig(AgentConfig):
+    """[expert]: the demonstrator. ``algo = "scripted"`` is a proportional controller, no training."""
+
+    algo: str = choice("td3", (*RL_ALGOS, "scripted"), "SB3 algorithm, or the scripted controller")
+    timesteps: int = positive_int(5000, "env steps of training")
+    gamma: float = open_unit(0.95, "the expert's own discount for its true-reward training")
+    eval_episodes: int = positive_int(200, "deterministic evaluation episodes")
+    check_every: int = non_negative(
+        1000,
+        "an integer",
+        "every this many env steps, score the expert deterministically on check_episodes episodes of its "
+        "own seeds and stop once its success reaches check_success (timesteps stays the cap); 0 = never",
+    )
+    check_episodes: int = positive_int(30, "episodes of each periodic check")
+    check_success: float = spec(
+        1.0, "a number in (0, 1]", lambda v: 0 < v <= 1, "success at a periodic check that ends training"
+    )
+    scripted_gain: float = positive(1.0, "gain of the scripted controller, in actions per 5 cm")
+    style: str = choice(
+        "none",
+        STYLES,
+        "a preference the task reward does not name; the expert optimises task reward - [style] cost x "
+        "the style feature, and goals it could not keep the style for are resampled (see [style])",
+    )
+
+
+@dataclass
+class StyleConfig:
+    """[style]: the geometry of the styles (metres); used only when [expert] style is not "none"."""
+
+    cost: float = positive(
+        4.0, "cost per step where the style feature is 1 (rule broken), in units of the task's -1 per step"
+    )
+    above_margin: float = positive(0.05, "above: height over the goal kept while far from it")
+    above_radius: float = positive(0.03, "above: horizontal distance to the goal below which it may descend")
+    above_goal_z_max: float = positive(0.14, "above: goals higher than this are resampled")
+    zone_center: list[float] = spec(
+        [0.0, 0.0, 0.15],
+        "3 numbers",
+        lambda v: len(v) == 3,
+        "avoid: centre of the keep-out sphere",
+    )
+    zone_radius: float = positive(0.05, "avoid: radius of the keep-out sphere")
+    zone_goal_clearance: float = non_negative(
+        0.04, "a number", "avoid: goals closer than this to the sphere's surface are resampled"
+    )
+
+    def geometry(self) -> StyleGeometry:
+        return StyleGeometry(**{**dataclasses.asdict(self), "zone_center": tuple(self.zone_center)})
+
+
+@dataclass
+class DemosConfig:
+    """[demos]: the demonstrations m."""
+
+    episodes: int = positive_int(100, "expert episodes stored as demonstrations")
+    goal_region: str = spec(
+        "none",
+        "'none' or like 'y >= 0' (x, y or z, >= or <=, metres)",
+        lambda v: _parses_as_region(v),  # defined below the class
+        "the demonstrations' (and the loop's mu estimates') goals: a goal shift; every policy is still "
+        "scored on the whole workspace, goals inside (seen) and outside (unseen) the region apart",
+    )
+    source: str = spec(
+        "expert",
+        "'expert', a local Minari dataset id or a path ending in .npz",
+        lambda v: bool(v) and not any(c.isspace() for c in v),
+        "where the demonstrations come from: 'expert' (the expert stage's rollouts), a local Minari "
+        "dataset id (`irl demos --export-minari` writes one) or a .npz of demos.npz's schema; imported, "
+        "the first `episodes` of it are the demonstrations and no expert is made",
+    )
+    short_episodes: str = choice(
+        "refuse",
+        ("refuse", "hold"),  # experts.minari_io.SHORT_RULES (this module loads nothing of experts)
+        "an imported episode shorter than [run] horizon: refuse the dataset, or hold its last state to "
+        "the horizon (zero actions, the reward of that state)",
+    )
+
+    @property
+    def imported(self) -> bool:
+        """Whether the demonstrations come from a dataset instead of the expert stage."""
+        return self.source != "expert"
+
+    @property
+    def source_is_file(self) -> bool:
+        """An imported .npz of demos.npz's schema (else, when imported, a Minari dataset id)."""
+        return self.source.endswith(".npz")
+
+
+def _parses_as_region(text: str) -> bool:
+    try:
+        GoalRegion.parse(text)
+    except ValueError:
+        return False
+    return True
+
+
+@dataclass
+class FeaturesConfig:
+    """[features]: phi and the one discount used for every mu and for the apprentice's objective."""
+
+    map: str = choice("reach_rbf", tuple(FEATURE_MAPS), "feature map phi")
+    gamma: float = open_unit(0.95, "discount of feature expectations and apprentice training")
+
+
+@dataclass
+class IrlConfig:
+    """[irl]: the apprenticeship-learning loop."""
+
+    methods: list[str] = spec(
+        list(METHODS),
+        "a list of " + ", ".join(METHODS) + ", each once",
+        lambda v: all(m in METHODS for m in v) and len(set(v)) == len(v),
+        "IRL methods the pipeline runs (empty: the baselines alone, e.g. more seeds of BC for a curve)",
+    )
+    epsilon: float = positive(0.02, "stop when the margin t <= epsilon")
+    noise_floor_factor: float = non_negative(
+        1.0,
+        "a number",
+        "stop also when t <= this x ||stderr(mu_E)|| / sqrt(k), mu_E's noise along one direction (it grows "
+        "as demonstrations get fewer); 0: at epsilon only",
+    )
+    max_iterations: int = positive_int(4, "at most this many apprentices per method")
+    mu_episodes: int = positive_int(100, "rollouts per apprentice to estimate its mu")
+
+
+@dataclass
+class ApprenticeConfig(AgentConfig):
+    """[apprentice]: the RL step inside the loop; its discount is [features].gamma."""
+
+    timesteps: int = positive_int(2500, "env steps of an apprentice trained from scratch")
+    learning_rate: float = positive(3e-3, "Adam learning rate")
+    learning_starts: int = positive_int(100, "env steps collected before the first update")
+    warm_start: bool = spec(
+        True,
+        "true or false",
+        lambda v: True,
+        "start apprentice i >= 2 from the earlier apprentice scoring best under w^(i), with a fresh buffer",
+    )
+    warm_start_timesteps: int = positive_int(1000, "env steps of a warm-started apprentice")
+    stop_gap: float = non_negative(
+        0.1,
+        "a number",
+        "end an apprentice's training early once w.(mu_E - mu) of its last stop_episodes training episodes "
+        "is at most this (unit w); 0 always trains the full budget",
+    )
+    stop_episodes: int = positive_int(5, "training episodes behind each early-stop check")
+    reuse_episodes: int = non_negative(
+        20,
+        "an integer",
+        "episodes of iteration 0's random rollouts, rewards recomputed under w, that start the replay "
+        "buffer of an apprentice trained from scratch (at most irl.mu_episodes); 0 = none",
+    )
+
+
+@dataclass
+class BCConfig:
+    """[bc]: the behaviour-cloning baseline, an MLP from (observation, desired goal) to action."""
+
+    net_arch: list[int] = spec(
+        [64, 64], "a non-empty list of integers >= 1", lambda v: bool(v) and min(v) >= 1, "hidden layers"
+    )
+    learning_rate: float = positive(1e-3, "Adam learning rate")
+    batch_size: int = positive_int(256, "minibatch size")
+    epochs: int = positive_int(300, "at most this many passes over the training split")
+    patience: int = positive_int(20, "stop after this many epochs without a better validation loss")
+    validation_fraction: float = open_unit(0.2, "share of demonstration episodes held out")
+    seed: int = spec(0, "an integer >= 0", lambda v: v >= 0, "seed of the split and the initial weights")
+
+
+@dataclass
+class TransferConfig:
+    """[transfer]: each method's recovered reward trains a fresh agent (TD3 + HER unless ``algo`` says
+    otherwise) in each of these envs, beside a yardstick on the true reward."""
+
+    envs: list[str] = spec(
+        ["PandaReach-v3", "PandaReachJoints-v3"],
+        "a non-empty list of env ids",
+        lambda v: bool(v) and len(set(v)) == len(v),
+        "envs a fresh agent is trained in on each method's reward (the [apprentice] learner)",
+    )
+    reward: str = choice(
+        "mean",
+        TRANSFER_REWARDS,
+        "each method's w: the mean of its apprentices' unit w's, that of the apprentice with the largest "
+        "mixture weight, or the last apprentice's",
+    )
+    timesteps: int = positive_int(7500, "env steps of each fresh agent, from scratch")
+    learning_rate: float = positive(
+        1e-3, "Adam learning rate of the fresh agents (the rest of the learner is [apprentice]'s)"
+    )
+    seed: int = spec(0, "an integer >= 0", lambda v: v >= 0, "root of the fresh agents' own seeds")
+    algo: str = choice(
+        "td3",
+        TRANSFER_ALGOS,
+        "learner of the fresh agents and their yardstick, with HER and the rest of [apprentice]'s settings "
+        "(sac, tqc: no action noise; their entropy explores)",
+    )
+    joint_angles: bool = spec(
+        False,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "in joint control (PandaReachJoints-v3) the observation also holds the arm's 7 joint angles",
+    )
+    start_box: list[list[float]] = spec(
+        [],
+        "[] or [[x, y, z], [x, y, z]], a low corner below a high one, metres",
+        lambda v: v == [] or (len(v) == 2 and all(len(c) == 3 for c in v) and all(map(_le, *v))),
+        "[]: panda-gym's one start pose; else every episode of the fresh agents starts with the end-effector "
+        "at a point of this box drawn from its reset seed (where the style can be kept), goals unchanged",
+    )
+    fine_tune: bool = spec(
+        False,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "also, in each env, train a task-only agent on the task reward and fine-tune it on each reward for "
+        "timesteps more (the same learner)",
+    )
+    fresh: bool = spec(
+        True,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "train a fresh agent from scratch on each reward in each env; false: the fine-tunes alone (with "
+        "fine_tune)",
+    )
+    fine_tune_from: str = spec(
+        "",
+        "'' or the path of a saved model (.zip)",
+        lambda v: isinstance(v, str),
+        "with fine_tune: fine-tune this agent (SB3, of [transfer] algo and [apprentice] net_arch, made for "
+        "the one env of [transfer] envs) instead of training the task-only agent; '': train it",
+    )
+    recovered: bool = spec(
+        True,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "train agents on each method's recovered reward (false: the yardstick alone, to choose a learner)",
+    )
+
+
+def _le(low: float, high: float) -> bool:
+    return low <= high
+
+
+def _budgets(v: Any) -> bool:
+    ints = bool(v) and all(isinstance(b, int) and not isinstance(b, bool) for b in v)
+    return ints and v[0] >= PEER_ROUND_STEPS and all(a < b for a, b in zip(v, v[1:], strict=False))
+
+
+@dataclass
+class PeersConfig:
+    """[peers]: GAIL and AIRL from imitation on the run's demonstrations (`irl peers`, an optional extra)."""
+
+    methods: list[str] = spec(
+        list(PEER_METHODS),
+        "a list of " + ", ".join(PEER_METHODS),
+        lambda v: all(m in PEER_METHODS for m in v) and len(set(v)) == len(v),
+        "adversarial imitation methods `irl peers` trains (empty: the yardstick only)",
+    )
+    yardstick: bool = spec(
+        True,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "also train the generator's learner on the true reward, the same budgets (needs no imitation)",
+    )
+    budgets: list[int] = spec(
+        [20480, 81920],
+        f"increasing integers, the first >= {PEER_ROUND_STEPS} (one round of the generator)",
+        _budgets,
+        "generator env steps at which each method's policy is kept and scored; the last: all its training",
+    )
+    generator: str = choice(
+        "ppo", PEER_GENERATORS, "the generator's RL algorithm: PPO as in imitation's benchmark, or SAC"
+    )
+    seed: int = spec(0, "an integer >= 0", lambda v: v >= 0, "root of the adversarial learners' own seeds")
+
+
+@dataclass
+class EvaluateConfig:
+    """[evaluate]: scoring on the true task."""
+
+    episodes: int = positive_int(200, "deterministic episodes per policy")
+    apprentices: str = choice(
+        "mixtures",
+        EVALUATED_APPRENTICES,
+        "which apprentices play the evaluation episodes: those that play in their method's mixture (the "
+        "others are scored on the episodes of their mu estimate; under a [demos] goal_region all play), "
+        "or all",
+    )
+
+
+@dataclass
+class ReportConfig:
+    """[report]: figures and clips."""
+
+    path_episodes: int = positive_int(4, "episodes drawn in the end-effector path figure")
+    videos: int = spec(
+        2,
+        "an integer >= 0",
+        lambda v: v >= 0,
+        "evaluation episodes filmed per policy (expert, BC, task-only, each mixture) as an animated "
+        "image in the report; 0: no clips",
+    )
+
+
+@dataclass
+class Config:
+    run: RunConfig = field(default_factory=RunConfig)
+    compute: ComputeConfig = field(default_factory=ComputeConfig)
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+    style: StyleConfig = field(default_factory=StyleConfig)
+    demos: DemosConfig = field(default_factory=DemosConfig)
+    features: FeaturesConfig = field(default_factory=FeaturesConfig)
+    irl: IrlConfig = field(default_factory=IrlConfig)
+    apprentice: ApprenticeConfig = field(default_factory=ApprenticeConfig)
+    bc: BCConfig = field(default_factory=BCConfig)
+    transfer: TransferConfig = field(default_factory=TransferConfig)
+    peers: PeersConfig = field(default_factory=PeersConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    report: ReportConfig = field(default_factory=ReportConfig)
+
+    @property
+    def run_style(self) -> Style:
+        """The expert's style with the run's geometry ("none" keeps every goal)."""
+        return Style(self.expert.style, self.style.geometry())
+
+    @property
+    def demo_region(self) -> GoalRegion | None:
+        """[demos] goal_region (None: the whole workspace)."""
+        return GoalRegion.parse(self.demos.goal_region)
+
+    def goal_filter(self) -> Any:
+        """The goals every env of the run may draw: those its style can be kept for (None: all)."""
+        style = self.run_style
+        return style.goal_ok if style.active else None
+
+    def demo_goal_filter(self) -> Any:
+        """What the demonstrations' goals must pass: the style's filter and the region (None: anything)."""
+        run_filter, region = self.goal_filter(), self.demo_region
+        if region is None:
+            return run_filter
+        return region if run_filter is None else AllOf((run_filter, region))
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        return dataclasses.asdict(self)
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(self.to_dict())
