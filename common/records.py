@@ -2,9 +2,11 @@
 the reader, not a ``KeyError`` three modules away.
 
 A record class is a frozen dataclass with a ``SCHEMA`` version (stored as ``schema_version``); a field
-may name its JSON key with ``field(metadata={"json": "lambda"})``; nested records and tuples of records
-are converted both ways. Reading checks that every field without a default is present and that the
-schema version is the one this code writes.
+may name its JSON key with ``field(metadata={"json": "lambda"})``; nested records, tuples of records and
+dicts of records are converted both ways. A class with ``OMIT_DEFAULTS = True`` leaves out of its JSON
+every field that holds its default (a record of many optional parts writes only those it has).
+Reading checks that every field without a default is present and that the schema version is the one
+this code writes.
 """
 
 import dataclasses
@@ -29,14 +31,25 @@ def to_json_data(record: Any) -> Any:
         data: dict[str, Any] = {}
         if hasattr(record, "SCHEMA"):
             data["schema_version"] = record.SCHEMA
+        omit = getattr(record, "OMIT_DEFAULTS", False)
         for field in dataclasses.fields(record):
-            data[_key(field)] = to_json_data(getattr(record, field.name))
+            value = getattr(record, field.name)
+            if not (omit and _is_default(field, value)):
+                data[_key(field)] = to_json_data(value)
         return data
     if isinstance(record, tuple | list):
         return [to_json_data(item) for item in record]
     if isinstance(record, dict):
         return {key: to_json_data(value) for key, value in record.items()}
     return record
+
+
+def _is_default(field: dataclasses.Field, value: Any) -> bool:
+    if field.default is not dataclasses.MISSING:
+        return bool(value == field.default)
+    if field.default_factory is not dataclasses.MISSING:
+        return bool(value == field.default_factory())
+    return False
 
 
 def _convert(annotation: Any, value: Any, where: str) -> Any:
@@ -52,7 +65,18 @@ def _convert(annotation: Any, value: Any, where: str) -> Any:
         if not isinstance(value, list):
             raise TypeError(f"{where} is not a list")
         return tuple(_convert(args[0], item, where) for item in value)
+    if origin is dict and args and _holds_records(args[1]):
+        if not isinstance(value, dict):
+            raise TypeError(f"{where} is not a JSON object")
+        return {key: _convert(args[1], item, f"{where}: {key}") for key, item in value.items()}
     return value
+
+
+def _holds_records(annotation: Any) -> bool:
+    """Whether values of ``annotation`` are records, or dicts of them, to convert."""
+    if dataclasses.is_dataclass(annotation):
+        return True
+    return typing.get_origin(annotation) is dict and _holds_records(typing.get_args(annotation)[1])
 
 
 def from_json_data(cls: type[R], data: Any, where: str) -> R:

@@ -61,6 +61,16 @@ def _network(inputs: int, net_arch: tuple[int, ...], outputs: int) -> torch.nn.S
     return torch.nn.Sequential(*layers, torch.nn.Linear(inputs, outputs), torch.nn.Tanh())
 
 
+def _policy_arrays(net: torch.nn.Sequential, mean: np.ndarray, scale: np.ndarray) -> dict[str, np.ndarray]:
+    """The fitted policy as arrays: the inputs' mean and scale, then each layer's weight and bias."""
+    arrays = {"input_mean": mean, "input_scale": scale}
+    linears = [m for m in net if isinstance(m, torch.nn.Linear)]
+    for i, layer in enumerate(linears):
+        arrays[f"weight_{i}"] = layer.weight.detach().numpy().copy()
+        arrays[f"bias_{i}"] = layer.bias.detach().numpy().copy()
+    return arrays
+
+
 def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Fit the MLP on the demonstrations' (input, action) pairs; stop once the validation loss has not
     improved for ``patience`` epochs, keeping the best epoch's weights. With too few episodes to hold one
@@ -109,11 +119,7 @@ def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray]
         train_loss = float(torch.nn.functional.mse_loss(net(xt), yt))
     if not np.isfinite(best_loss if validate else train_loss):
         raise UserError("behaviour cloning diverged (non-finite loss); lower [bc] learning_rate")
-    arrays = {"input_mean": mean, "input_scale": scale}
-    linears = [m for m in net if isinstance(m, torch.nn.Linear)]
-    for i, layer in enumerate(linears):
-        arrays[f"weight_{i}"] = layer.weight.detach().numpy().copy()
-        arrays[f"bias_{i}"] = layer.bias.detach().numpy().copy()
+    arrays = _policy_arrays(net, mean, scale)
     record = {
         "epochs": epoch,
         "best_epoch": best_epoch,

@@ -34,15 +34,8 @@ def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def _parser() -> argparse.ArgumentParser:
-    from irl.config import describe_keys
-
-    parser = argparse.ArgumentParser(
-        prog="irl",
-        description="Apprenticeship learning via inverse RL (Abbeel & Ng 2004) on panda-gym's Panda arm.",
-        epilog="config keys (set in the TOML file or with --set section.key=value):\n" + describe_keys(),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def _common_options() -> argparse.ArgumentParser:
+    """The options every subcommand takes."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--config", type=Path, help="experiment TOML (default: the run's stored config.toml)")
     common.add_argument("--run-dir", type=Path, help="run folder (default: runs/<config file name>)")
@@ -56,8 +49,21 @@ def _parser() -> argparse.ArgumentParser:
         help="override one config value, e.g. --set expert.algo=ddpg (repeatable)",
     )
     common.add_argument("--debug", action="store_true", help="show tracebacks")
+    return common
+
+
+def _parser() -> argparse.ArgumentParser:
+    from irl.config import describe_keys
+
+    parser = argparse.ArgumentParser(
+        prog="irl",
+        description="Apprenticeship learning via inverse RL (Abbeel & Ng 2004) on panda-gym's Panda arm.",
+        epilog="config keys (set in the TOML file or with --set section.key=value):\n" + describe_keys(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
     helps = {stage.name: stage.help for stage in STAGES} | COMMANDS
+    common = _common_options()
     commands = {name: sub.add_parser(name, parents=[common], help=text) for name, text in helps.items()}
     commands["expert"].add_argument(
         "--algo", choices=("td3", "ddpg", "scripted"), help="= --set expert.algo="

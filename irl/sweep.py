@@ -27,7 +27,7 @@ from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log
 from irl.pipeline.records import load_evaluation, load_expert_metrics, load_transfer_results
 from irl.pipeline.rundir import SCRATCH, RunPaths, transfer_agent_name
-from irl.pipeline.schemas import TransferResults
+from irl.pipeline.schemas import Scores, TransferResults
 from irl.runner import adopt_stage, load_run, prepare_run, run_stage, stage_status
 from irl.stages import sweep_parts
 
@@ -316,7 +316,7 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
     record["policies"] = {
         who: scores
         for name, entry in evaluation.policies.items()
-        if entry["kind"] in SWEPT_KINDS
+        if entry.kind in SWEPT_KINDS
         for who, scores in scores_by_goals(name, entry).items()
     }
     record["methods"] = {
@@ -339,10 +339,7 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
 
 def _transfer_scores(results: TransferResults) -> dict[str, dict[str, float]]:
     """A seed's transfer agents, and its policies as they are under drawn starts, by "<who> in <env>"."""
-    scored = {
-        f"{transfer_agent_name(a['method'], a.get('start', SCRATCH))} in {a['env_id']}": a
-        for a in results.agents
-    }
+    scored = {f"{transfer_agent_name(a.method, a.start or SCRATCH)} in {a.env_id}": a for a in results.agents}
     for env, policies in results.as_they_are.items():
         scored |= {f"{name} (as it is) in {env}": entry for name, entry in policies.items()}
     return {
@@ -352,19 +349,20 @@ def _transfer_scores(results: TransferResults) -> dict[str, dict[str, float]]:
     }
 
 
-def scores_by_goals(name: str, entry: dict[str, Any]) -> dict[str, dict[str, float]]:
+def scores_by_goals(name: str, entry: Scores) -> dict[str, dict[str, float]]:
     """One scored policy's numbers compared over seeds (success; normalised return and the style's violation
     rate where scored) and, under a ``[demos] goal_region``, the same as ``"<name> (seen goals)"`` and
     ``"<name> (unseen goals)"``: the goal shift is read over seeds on the goals no demonstration showed."""
 
-    def scores(scored: dict[str, Any]) -> dict[str, float]:
-        return {
-            "success_rate": scored["success_rate"],
-            **{k: scored[k] for k in ("normalised_mean_return",) if k in scored},
-            **({"violation_rate": scored["style"]["violation_rate"]} if "style" in scored else {}),
+    def scores(scored: Scores) -> dict[str, float]:
+        compared = {
+            "success_rate": scored.success_rate,
+            "normalised_mean_return": scored.normalised_mean_return,
+            "violation_rate": scored.violation_rate,
         }
+        return {metric: value for metric, value in compared.items() if value is not None}
 
-    parts = entry.get("goals", {})
+    parts = entry.goals
     return {name: scores(entry), **{f"{name} ({part} goals)": scores(parts[part]) for part in parts}}
 
 

@@ -1,12 +1,12 @@
 """The report's baselines and transfer section, from hand-written evaluation and transfer records."""
 
-from irl.pipeline.schemas import EvaluationRecord, PeerResults, TransferResults
+from irl.pipeline.schemas import EvaluationRecord, PeerResults, Scores, StyleScores, TransferResults
 from irl.report.baselines import BC_CANNOT_ACT, baseline_finding, baseline_rows
 
 
-def _entry(success: float, violation: float, **extra) -> dict:
-    style = {"violation_rate": violation, "violation_ci95": [violation / 2, violation + 0.05]}
-    return {"success_rate": success, "success_ci95": [success - 0.05, success], "style": style, **extra}
+def _entry(success: float, violation: float, **extra) -> Scores:
+    style = StyleScores("avoid", violation, [violation / 2, violation + 0.05], mean_violating_steps=1.0)
+    return Scores(success, [success - 0.05, success], -10.0, [-11.0, -9.0], 200, style=style, **extra)
 
 
 EVALUATION = EvaluationRecord(
@@ -27,9 +27,9 @@ TRANSFER = TransferResults(
     timesteps=30000,
     reward="mean",
     agents=(
-        {**_entry(0.98, 0.13), "method": "max-margin", "env_id": "PandaReach-v3", "timesteps": 30000},
-        {**_entry(0.69, 0.01), "method": "true-reward", "env_id": "PandaReach-v3", "timesteps": 30000},
-        {**_entry(0.40, 0.20), "method": "max-margin", "env_id": "PandaReachJoints-v3", "timesteps": 30000},
+        _entry(0.98, 0.13, method="max-margin", env_id="PandaReach-v3", timesteps=30000),
+        _entry(0.69, 0.01, method="true-reward", env_id="PandaReach-v3", timesteps=30000),
+        _entry(0.40, 0.20, method="max-margin", env_id="PandaReachJoints-v3", timesteps=30000),
     ),
 )
 
@@ -69,7 +69,7 @@ PEERS = PeerResults(
     demo_episodes=100,
     generator="ppo",
     agents=tuple(
-        {**_entry(rate, 0.3), "method": m, "budget": b, "train_env_steps": b, "train_wall_s": b / 100}
+        _entry(rate, 0.3, method=m, budget=b, train_env_steps=b, train_wall_s=b / 100)
         for m, rate in (("gail", 0.2), ("airl", 0.1), ("true-reward", 0.5))
         for b in (20480, 81920)
     ),

@@ -7,14 +7,30 @@ import pytest
 
 from common.errors import UserError
 from common.records import from_json_data, read_record_file, to_json_data, write_record
-from irl.pipeline.schemas import EvaluationRecord, HistoryRecord, MixtureRecord
+from irl.pipeline.schemas import EvaluationRecord, HistoryRecord, MixtureRecord, Scores, StyleScores
+
+EXPERT = Scores(
+    success_rate=1.0, success_ci95=[0.5, 1.0], mean_return=-2.0, return_ci95=[-3.0, -1.0], episodes=2
+)
 
 
 def _evaluation():
     return EvaluationRecord(
         episodes=2, seed=0, mu_expert_demos=[0.5], components=["success"], style="none",
-        policies={"expert": {"success_rate": 1.0}}, wall_s=0.1,
+        policies={"expert": EXPERT}, wall_s=0.1,
     )  # fmt: skip
+
+
+def test_scores_write_only_the_parts_they_have_and_read_back_typed():
+    style = StyleScores(
+        style="avoid", violation_rate=0.5, violation_ci95=[0.1, 0.9], mean_violating_steps=1.0
+    )
+    split = Scores(**{**to_json_data(EXPERT), "style": style, "goals": {"unseen": EXPERT}, "kind": "bc"})
+    data = to_json_data(split)
+    assert set(data) == {*to_json_data(EXPERT), "style", "goals", "kind"}  # no None or empty part written
+    assert "min_clearance" not in data["style"] and set(data["goals"]["unseen"]) == set(to_json_data(EXPERT))
+    back = from_json_data(Scores, data, "here")
+    assert back == split and back.goals["unseen"].success_rate == 1.0 and back.violation_rate == 0.5
 
 
 def test_a_record_round_trips_with_its_schema_version(tmp_path):

@@ -35,22 +35,22 @@ def test_demonstrations_draw_only_region_goals_and_evaluation_splits_seen_from_u
     assert np.all(demos.desired_goal[:, 0, 1] >= 0)
     with RolloutRunner("PandaReach-v3", 10) as runner:
         everywhere = runner.run(Scripted(), episode_seeds(Stream.EVALUATION, 0, 40))
-    split = true_task_scores(config, everywhere)["goals"]
+    split = true_task_scores(config, everywhere).goals
     inside = everywhere.desired_goal[:, 0, 1] >= 0
-    assert split["seen"]["episodes"] == inside.sum() and split["unseen"]["episodes"] == (~inside).sum()
+    assert split["seen"].episodes == inside.sum() and split["unseen"].episodes == (~inside).sum()
     assert 0 < inside.sum() < 40
     plain = true_task_scores(load_config(CONFIGS / "reach.toml"), everywhere)
-    assert "goals" not in plain  # no region
+    assert plain.goals == {}  # no region
     # over seeds, each side is a policy of its own: the sweep reads the shift on the unseen goals
     styled = load_config(CONFIGS / "reach_avoid_shift.toml", ["compute.workers=1"])
     entry = true_task_scores(styled, everywhere)
     scores = scores_by_goals("bc", entry)
     assert list(scores) == ["bc", "bc (seen goals)", "bc (unseen goals)"]
     for part in ("seen", "unseen"):
-        side = entry["goals"][part]
+        side = entry.goals[part]
         assert scores[f"bc ({part} goals)"] == {
-            "success_rate": side["success_rate"],
-            "violation_rate": side["style"]["violation_rate"],
+            "success_rate": side.success_rate,
+            "violation_rate": side.violation_rate,
         }
     assert list(scores_by_goals("bc", plain)) == ["bc"]
 

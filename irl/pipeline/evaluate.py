@@ -1,5 +1,6 @@
 """The evaluate stage: every policy of the run scored on the true task, on seeds no stage trained on."""
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -23,7 +24,7 @@ from irl.pipeline.history import load_history
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import expert_policy, load_expert_features, load_expert_metrics
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.schemas import EvaluationRecord, HistoryRecord
+from irl.pipeline.schemas import EvaluationRecord, HistoryRecord, Scores, StyleScores
 from irl.pipeline.wiring import feature_map_of, features_of, rollout_runner
 
 
@@ -57,35 +58,42 @@ def mixture_of(components: Sequence[Episodes | None], choice: np.ndarray) -> Epi
     return Episodes(**arrays)
 
 
-def true_task_scores(config: Config, episodes: Episodes, split: bool = True) -> dict[str, Any]:
+def true_task_scores(config: Config, episodes: Episodes, split: bool = True) -> Scores:
     """Success and return with their intervals; in a style run the style metrics; under a [demos]
     goal_region (and ``split``) the same again under ``goals`` for the goals inside it ("seen" in the
     demonstrations) and outside ("unseen"), a side with no evaluated goal left out."""
-    entry: dict[str, Any] = summarise_true_task(episodes.final_success, episodes.returns)
-    style = config.run_style
-    if style.active:
-        entry["style"] = summarise_style(style, episodes.achieved_goal, episodes.desired_goal)
-    region = config.demo_region
+    style, region = config.run_style, config.demo_region
+    goals = {}
     if split and region is not None:
         inside = region.contains(episodes.desired_goal[:, 0])
-        entry["goals"] = {
+        goals = {
             part: true_task_scores(config, episodes.take(np.flatnonzero(mask)), split=False)
             for part, mask in (("seen", inside), ("unseen", ~inside))
             if mask.any()
         }
-    return entry
+    return Scores(
+        **summarise_true_task(episodes.final_success, episodes.returns),
+        style=(
+            StyleScores(**summarise_style(style, episodes.achieved_goal, episodes.desired_goal))
+            if style.active
+            else None
+        ),
+        goals=goals,
+    )
 
 
-def policy_scores(config: Config, episodes: Episodes, mu_expert: np.ndarray) -> dict[str, Any]:
-    """:func:`true_task_scores` with the episodes' mu and its distance to mu_E."""
+def policy_scores(config: Config, episodes: Episodes, mu_expert: np.ndarray, **about: Any) -> Scores:
+    """:func:`true_task_scores` with the episodes' mu and its distance to mu_E, and ``about`` (what was
+    scored: :class:`~irl.pipeline.schemas.Scores` fields)."""
     estimate = estimate_feature_expectations(
         features_of(episodes, feature_map_of(config)), config.features.gamma
     )
-    return {
-        **true_task_scores(config, episodes),
-        "mu": estimate.mu.tolist(),
-        "mu_distance": float(np.linalg.norm(estimate.mu - mu_expert)),
-    }
+    return dataclasses.replace(
+        true_task_scores(config, episodes),
+        mu=estimate.mu.tolist(),
+        mu_distance=float(np.linalg.norm(estimate.mu - mu_expert)),
+        **about,
+    )
 
 
 class Scoreboard:
@@ -98,7 +106,7 @@ class Scoreboard:
     def __init__(self, config: Config, mu_expert: np.ndarray, log: Log) -> None:
         self.config, self.mu_expert, self.log = config, mu_expert, log
         self.style = config.run_style
-        self.scores: dict[str, dict[str, Any]] = {}
+        self.scores: dict[str, Scores] = {}
         self.paths: dict[str, np.ndarray] = {}
         self._played: dict[str, Episodes] = {}
 
@@ -111,33 +119,36 @@ class Scoreboard:
             self._played[digest] = runner.run(policy, seeds)
         return self._played[digest]
 
-    def add(self, name: str, kind: str, episodes: Episodes, train_steps: int, **extra: Any) -> None:
-        entry = {
-            "kind": kind,
-            **policy_scores(self.config, episodes, self.mu_expert),
-            "train_env_steps": int(train_steps),
-            **extra,
-        }
+    def add(self, name: str, kind: str, episodes: Episodes, train_steps: int, **about: Any) -> None:
+        """Score ``episodes`` as policy ``name`` of ``kind``; ``about``: further fields of its row."""
+        entry = policy_scores(
+            self.config, episodes, self.mu_expert, kind=kind, train_env_steps=int(train_steps), **about
+        )
         kept = ""
-        if "style" in entry:
-            kept = f", {self.style.name} violated in {entry['style']['violation_rate']:.1%}"
-        if extra.get("scored_on") == "mu":
+        if entry.style is not None:
+            kept = f", {self.style.name} violated in {entry.style.violation_rate:.1%}"
+        if entry.scored_on == "mu":
             kept += f" (on its {len(episodes)} mu episodes)"
-        for part, scores in entry.get("goals", {}).items():
-            kept += f", {part} goals {scores['success_rate']:.3f}"
+        for part, scores in entry.goals.items():
+            kept += f", {part} goals {scores.success_rate:.3f}"
         self.scores[name] = entry
         # Every episode's path is kept; the report chooses how many to draw ([report] path_episodes).
         self.paths[f"{name}/achieved_goal"] = episodes.achieved_goal.astype(np.float32)
         self.paths[f"{name}/desired_goal"] = episodes.desired_goal[:, 0].astype(np.float32)
-        self.log(
-            f"evaluate: {name}: success {entry['success_rate']:.3f}, return {entry['mean_return']:.2f}{kept}"
-        )
+        self.log(f"evaluate: {name}: success {entry.success_rate:.3f}, return {entry.mean_return:.2f}{kept}")
 
     def add_normalised_scores(self) -> None:
         expert, random = self.scores["expert"], self.scores["random"]
-        for entry in self.scores.values():
-            for metric in ("success_rate", "mean_return"):
-                entry[f"normalised_{metric}"] = normalised(entry[metric], random[metric], expert[metric])
+        self.scores = {
+            name: dataclasses.replace(
+                entry,
+                normalised_success_rate=normalised(
+                    entry.success_rate, random.success_rate, expert.success_rate
+                ),
+                normalised_mean_return=normalised(entry.mean_return, random.mean_return, expert.mean_return),
+            )
+            for name, entry in self.scores.items()
+        }
 
 
 def rolls_out_every_apprentice(config: Config) -> bool:
@@ -224,7 +235,7 @@ def _score_method(
         )
 
 
-def score_as_they_are(config: Config, paths: RunPaths, runner: RolloutRunner, log: Log) -> dict[str, Any]:
+def score_as_they_are(config: Config, paths: RunPaths, runner: RolloutRunner, log: Log) -> dict[str, Scores]:
     """The run's policies, unchanged, in the env of ``runner`` (e.g. with starts the demonstrations never
     had): expert, random, BC, the task-only agent, each method's mixture and closest apprentice, scored as
     ``evaluate`` scores them (same seeds, mu distance to the demonstrations' mu_E)."""

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from common.files import content_key, file_digest, finished_with_key, staged_folder, write_json
-from common.records import write_record
+from common.records import to_json_data, write_record
 from experts.adversarial import PeerSettings, require_imitation, train_peer, train_yardstick
 from experts.demos import load_demos
 from experts.episodes import Episodes
@@ -36,7 +36,7 @@ from irl.pipeline.freshness import Log
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import load_expert_features
 from irl.pipeline.rundir import TRUE_REWARD_AGENT, RunPaths
-from irl.pipeline.schemas import PeerResults
+from irl.pipeline.schemas import PeerResults, Scores, scores_from
 from irl.pipeline.wiring import feature_map_of, rollout_runner, true_weights
 
 GENERATOR = "generator.zip"
@@ -69,7 +69,7 @@ def _train_and_score(
     mu_expert: np.ndarray,
     runner: RolloutRunner,
     log: Log,
-) -> list[dict[str, Any]]:
+) -> list[Scores]:
     """Train ``method`` (or the yardstick, :data:`TRUE_REWARD_AGENT`) to every budget and score each
     kept generator; its folder appears whole."""
     import torch
@@ -77,7 +77,7 @@ def _train_and_score(
     folder, key = paths.peer(method), _key(config, paths, method)
     if (done := finished_with_key(folder, key, "peer metrics", "peers --force")) is not None:
         log(f"peers: {method}: finished earlier; reused")
-        return list(done["agents"])
+        return [scores_from(agent, str(folder / "metrics.json")) for agent in done["agents"]]
     budgets = tuple(config.peers.budgets)
     seed = derived_seed(config.peers.seed, f"peers/{method}")
     settings = PeerSettings(method, budgets, config.features.gamma, seed, config.peers.generator)
@@ -103,23 +103,25 @@ def _train_and_score(
         agents = []
         for record in trained:
             episodes = runner.run(Generator(staging / _budget_folder(record["budget"]) / GENERATOR), seeds)
-            entry = {
-                "kind": "peer",
-                "method": method,
-                **policy_scores(config, episodes, mu_expert),
-                "budget": record["budget"],
-                "train_env_steps": record["env_steps"],
-                "train_wall_s": record["wall_s"],
-            }
+            entry = policy_scores(
+                config,
+                episodes,
+                mu_expert,
+                kind="peer",
+                method=method,
+                budget=record["budget"],
+                train_env_steps=record["env_steps"],
+                train_wall_s=record["wall_s"],
+            )
             agents.append(entry)
-            violation = f", violation {entry['style']['violation_rate']:.3f}" if "style" in entry else ""
+            violation = "" if entry.style is None else f", violation {entry.style.violation_rate:.3f}"
             log(
                 f"peers: {method} at {record['env_steps']} env steps ({record['wall_s']:.0f} s): "
-                f"success {entry['success_rate']:.3f}{violation}, ||mu - mu_E|| {entry['mu_distance']:.3f}"
+                f"success {entry.success_rate:.3f}{violation}, ||mu - mu_E|| {entry.mu_distance:.3f}"
             )
         write_json(
             staging / "metrics.json",
-            {"key": key, "agents": agents, "wall_s": round(time.perf_counter() - start, 3)},
+            {"key": key, "agents": to_json_data(agents), "wall_s": round(time.perf_counter() - start, 3)},
         )
     return agents
 
@@ -134,7 +136,7 @@ def run_peers(job: StageJob) -> None:
     mu_expert = np.asarray(load_expert_features(config, paths)["mu"])
     if job.force and paths.peers_dir.exists():
         shutil.rmtree(paths.peers_dir)
-    agents: list[dict[str, Any]] = []
+    agents: list[Scores] = []
     learners = [*config.peers.methods, *([TRUE_REWARD_AGENT] if config.peers.yardstick else [])]
     with rollout_runner(config) as runner:
         for method in learners:

@@ -4,6 +4,8 @@
 from dataclasses import dataclass, field
 from typing import Any
 
+from common.records import from_json_data
+
 
 @dataclass(frozen=True)
 class IterationRecord:
@@ -63,9 +65,83 @@ class HistoryRecord:
         return self.iterations[1:]
 
 
-#: One policy's (or transferred agent's) true-task scores, as :func:`irl.pipeline.evaluate.true_task_scores`
-#: and the scoreboard make them: success and return with intervals, the style and goal-region splits.
-Scores = dict[str, Any]
+@dataclass(frozen=True)
+class StyleScores:
+    """How often a policy broke its run's style (:func:`irl.maths.style.summarise_style`)."""
+
+    OMIT_DEFAULTS = True
+
+    style: str
+    violation_rate: float  # the share of episodes that ever broke it
+    violation_ci95: list[float]
+    mean_violating_steps: float
+    min_clearance: float | None = None  # avoid: the smallest distance to the zone's surface (< 0: inside)
+    mean_min_clearance: float | None = None
+
+
+@dataclass(frozen=True)
+class Scores:
+    """One policy's, transferred agent's or peer's scores on the evaluation seeds, as the evaluate,
+    transfer and peers stages write them. Only the parts a row has are written (``OMIT_DEFAULTS``)."""
+
+    OMIT_DEFAULTS = True
+
+    # The true task (:func:`irl.maths.stats.summarise_true_task`), the style in a style run, and under a
+    # [demos] goal_region the same again for the goals inside it ("seen") and outside ("unseen").
+    success_rate: float
+    success_ci95: list[float]
+    mean_return: float
+    return_ci95: list[float]
+    episodes: int
+    style: StyleScores | None = None
+    goals: dict[str, "Scores"] = field(default_factory=dict)
+    # What was scored: the kind of policy (expert, bc, apprentice, mixture, closest, peer, ...), the
+    # method it belongs to, the loop's iteration and margin, a mixture's components and weights, and
+    # where its episodes came from ("mu": those of its mu estimate; "demonstrations": imported).
+    kind: str = ""
+    method: str = ""
+    iteration: int | None = None
+    t: float | None = None
+    indices: list[int] | None = None
+    lam: list[float] | None = None
+    scored_on: str = ""
+    # Its feature expectations, normalised scores, and what it cost to train.
+    mu: list[float] | None = None
+    mu_distance: float | None = None
+    normalised_success_rate: float | None = None
+    normalised_mean_return: float | None = None
+    train_env_steps: int | None = None
+    train_epochs: int | None = None  # BC: a regression, no env step
+    train_wall_s: float | None = None
+    # A transferred agent: the content key it was trained from, its start (from scratch or fine-tuned),
+    # env, seed and reward weights, which apprentices' w it took, the file given to fine-tune, and the
+    # learner's record (:func:`experts.training.train`).
+    key: str = ""
+    start: str = ""
+    env_id: str = ""
+    seed: int | None = None
+    w: list[float] | None = None
+    from_apprentices: list[int] | None = None
+    given: str = ""
+    algo: str = ""
+    timesteps: int | None = None
+    budget_timesteps: int | None = None
+    stopped_early: bool | None = None
+    reused_transitions: int | None = None
+    checks: list[Any] | None = None
+    wall_s: float | None = None
+    # A peer: the generator env steps at which it was kept.
+    budget: int | None = None
+
+    @property
+    def violation_rate(self) -> float | None:
+        """The style's violation rate (None outside a style run)."""
+        return None if self.style is None else self.style.violation_rate
+
+
+def scores_from(data: dict[str, Any], where: str) -> Scores:
+    """A :class:`Scores` from its JSON (a row of an artifact, or a finished agent's metrics)."""
+    return from_json_data(Scores, data, where)
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,6 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -48,7 +47,6 @@ from common.files import (
     file_digest,
     finished_with_key,
     staged_folder,
-    write_json,
 )
 from common.records import write_record
 from experts.rollouts import RolloutRunner
@@ -67,7 +65,7 @@ from irl.pipeline.rundir import (
     RunPaths,
     transfer_agent_name,
 )
-from irl.pipeline.schemas import TransferResults
+from irl.pipeline.schemas import Scores, TransferResults, scores_from
 from irl.pipeline.wiring import agent_settings, env_variant, feature_map_of, rollout_runner, true_weights
 
 #: [transfer] keys added after the first agents were kept, with the values those agents were made with:
@@ -123,8 +121,8 @@ def _train_and_score(
     agent: _Agent,
     runner: RolloutRunner,
     log: Log,
-    source: dict[str, Any] | None = None,
-) -> dict[str, Any]:
+    source: Scores | None = None,
+) -> Scores:
     """Train one agent in the env of ``runner`` on ``agent``'s reward, from scratch or (a fine-tune) from
     the networks of ``source``'s model, and score it there; its folder appears whole."""
     from experts.policies import Saved
@@ -132,10 +130,10 @@ def _train_and_score(
 
     cfg, run, env_id = config.transfer, config.run, runner.env_id
     folder = paths.transfer_agent(agent.name, env_id)
-    key = _agent_key(config, agent, env_id, None if source is None else source["key"])
+    key = _agent_key(config, agent, env_id, None if source is None else source.key)
     if (done := finished_with_key(folder, key, "transfer metrics", "transfer --force")) is not None:
         log(f"transfer: {agent.name} in {env_id}: finished earlier; reused")
-        return done
+        return scores_from(done, str(folder / "metrics.json"))
     reward = None if agent.w is None else LinearReward.for_apprentice(feature_map_of(config), agent.w)
     settings = dataclasses.replace(
         agent_settings(config.apprentice, config.features.gamma),
@@ -163,21 +161,21 @@ def _train_and_score(
         save_model(model, staging / "model.zip")
         seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
         episodes = runner.run(Saved(staging / "model.zip"), seeds)
-        result = {
-            "key": key,
-            "method": agent.method,
-            "start": agent.start,
-            "env_id": env_id,
-            "seed": seed,
-            "w": None if reward is None else reward.w.tolist(),
+        result = dataclasses.replace(
+            true_task_scores(config, episodes),
+            key=key,
+            method=agent.method,
+            start=agent.start,
+            env_id=env_id,
+            seed=seed,
+            w=None if reward is None else reward.w.tolist(),
             **metrics,
-            **true_task_scores(config, episodes),
-            "wall_s": round(time.perf_counter() - start, 3),
-        }
-        write_json(staging / "metrics.json", result)
+            wall_s=round(time.perf_counter() - start, 3),
+        )
+        write_record(staging / "metrics.json", result)
     log(
-        f"transfer: {agent.name} in {env_id}: success {result['success_rate']:.3f} "
-        f"({metrics['timesteps']} env steps, {result['wall_s']:.0f} s)"
+        f"transfer: {agent.name} in {env_id}: success {result.success_rate:.3f} "
+        f"({metrics['timesteps']} env steps, {result.wall_s:.0f} s)"
     )
     return result
 
@@ -242,7 +240,7 @@ def check_fine_tune_source(config: Config) -> None:
         )
 
 
-def _given_source(config: Config, paths: RunPaths, runner: RolloutRunner, log: Log) -> dict[str, Any]:
+def _given_source(config: Config, paths: RunPaths, runner: RolloutRunner, log: Log) -> Scores:
     """[transfer] fine_tune_from, copied in as the env's fine-tune source and scored as it is there;
     keyed on the file's content, so an edited file is taken again (and its fine-tunes retrained)."""
     from experts.policies import Saved
@@ -263,24 +261,23 @@ def _given_source(config: Config, paths: RunPaths, runner: RolloutRunner, log: L
     )
     if (done := finished_with_key(folder, key, "transfer metrics", "transfer --force")) is not None:
         log(f"transfer: {path} in {env_id}: taken earlier; reused")
-        return done
+        return scores_from(done, str(folder / "metrics.json"))
     log(f"transfer: {path} in {env_id}: the agent to fine-tune, scored as it is")
     with staged_folder(folder) as staging:
         copy_file(path, staging / "model.zip")
         seeds = episode_seeds(Stream.EVALUATION, config.run.seed, config.evaluate.episodes)
         episodes = runner.run(Saved(staging / "model.zip"), seeds)
-        result = {
-            "key": key,
-            "method": TASK_ONLY_AGENT,
-            "start": SCRATCH,
-            "given": str(path),
-            "env_id": env_id,
-            "w": None,
-            "timesteps": 0,
-            **true_task_scores(config, episodes),
-        }
-        write_json(staging / "metrics.json", result)
-    log(f"transfer: {path} in {env_id}: success {result['success_rate']:.3f} as it is")
+        result = dataclasses.replace(
+            true_task_scores(config, episodes),
+            key=key,
+            method=TASK_ONLY_AGENT,
+            start=SCRATCH,
+            given=str(path),
+            env_id=env_id,
+            timesteps=0,
+        )
+        write_record(staging / "metrics.json", result)
+    log(f"transfer: {path} in {env_id}: success {result.success_rate:.3f} as it is")
     return result
 
 
@@ -298,7 +295,8 @@ def run_transfer(job: StageJob) -> None:
         m: transfer_weights(load_history(paths.history(m), m), cfg.reward) for m in methods if cfg.recovered
     }
     rewards[TRUE_REWARD_AGENT] = ([], true_weights(config)[0])  # the yardstick: w* of the true reward
-    agents, as_they_are = [], {}
+    agents: list[Scores] = []
+    as_they_are: dict[str, dict[str, Scores]] = {}
     for env_id in cfg.envs:  # one pool of rollout workers per env, for all its agents
         with rollout_runner(config, env_id=env_id, variant=env_variant(config, env_id)) as runner:
             if cfg.start_box and env_id not in JOINT_CONTROL_ENVS:  # where the run's policies can act
@@ -307,17 +305,17 @@ def run_transfer(job: StageJob) -> None:
             fresh = rewards if cfg.fresh else {}  # fresh = false: the fine-tunes alone
             for method, (indices, w) in fresh.items():
                 result = _train_and_score(config, paths, _Agent(method, w), runner, log)
-                agents.append({**result, "from_apprentices": indices})
+                agents.append(dataclasses.replace(result, from_apprentices=indices))
             if not cfg.fine_tune:
                 continue
             if cfg.fine_tune_from:
                 source = _given_source(config, paths, runner, log)
             else:
                 source = _train_and_score(config, paths, _Agent(TASK_ONLY_AGENT, None), runner, log)
-            agents.append({**source, "from_apprentices": []})
+            agents.append(dataclasses.replace(source, from_apprentices=[]))
             for method, (indices, w) in rewards.items():
                 tuned = _train_and_score(config, paths, _Agent(method, w, FINE_TUNED), runner, log, source)
-                agents.append({**tuned, "from_apprentices": indices})
+                agents.append(dataclasses.replace(tuned, from_apprentices=indices))
     results = TransferResults(
         envs=list(cfg.envs),
         timesteps=cfg.timesteps,

@@ -3,10 +3,8 @@
 every env and on seen and unseen goals, with the agent the true reward trained the same way as the
 yardstick."""
 
-from typing import Any
-
 from irl.pipeline.rundir import FINE_TUNED, SCRATCH, TASK_ONLY_AGENT, TRUE_REWARD_AGENT
-from irl.pipeline.schemas import EvaluationRecord, PeerResults, TransferResults
+from irl.pipeline.schemas import EvaluationRecord, PeerResults, Scores, TransferResults
 
 BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this env takes 7 joint-angle steps"
 
@@ -15,14 +13,14 @@ BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this en
 PEER_LABELS = {"gail": "GAIL (imitation)", "airl": "AIRL (imitation)"}
 
 
-def _fine_tuned(agent: dict[str, Any]) -> bool:
-    return agent.get("start", SCRATCH) != SCRATCH  # records before fine-tuning existed have no start
+def _fine_tuned(agent: Scores) -> bool:
+    return (agent.start or SCRATCH) != SCRATCH  # records before fine-tuning existed have no start
 
 
-def _agent_label(agent: dict[str, Any]) -> str:
-    method, tuned = agent["method"], _fine_tuned(agent)
-    if "given" in agent:
-        return f"your agent {agent['given']} (transfer.fine_tune_from) as it is: the fine-tunes' start"
+def _agent_label(agent: Scores) -> str:
+    method, tuned = agent.method, _fine_tuned(agent)
+    if agent.given:
+        return f"your agent {agent.given} (transfer.fine_tune_from) as it is: the fine-tunes' start"
     if method == TASK_ONLY_AGENT:
         return "task reward -> fresh agent (task-only, the fine-tunes' start)"
     target = "task-only agent fine-tuned" if tuned else "fresh agent"
@@ -31,40 +29,39 @@ def _agent_label(agent: dict[str, Any]) -> str:
     return f"{method} reward -> {target}"
 
 
-def _agent_cost(agent: dict[str, Any]) -> str:
-    if "given" in agent:
+def _agent_cost(agent: Scores) -> str:
+    if agent.given:
         return "trained elsewhere"
     more = " more" if _fine_tuned(agent) else ""
-    return f"{agent['timesteps']} env steps{more}"
+    return f"{agent.timesteps} env steps{more}"
 
 
-def _ci(entry: dict[str, Any], rate: str, ci: str) -> str:
-    lo, hi = entry[ci]
-    return f"{entry[rate]:.3f} ({lo:.3f}-{hi:.3f})"
+def _ci(rate: float, ci: list[float]) -> str:
+    lo, hi = ci
+    return f"{rate:.3f} ({lo:.3f}-{hi:.3f})"
 
 
-def _cells(entry: dict[str, Any], style: bool) -> list[str]:
-    cells = [_ci(entry, "success_rate", "success_ci95")]
+def _cells(entry: Scores, style: bool) -> list[str]:
+    cells = [_ci(entry.success_rate, entry.success_ci95)]
     if style:
-        cells.append(_ci(entry["style"], "violation_rate", "violation_ci95") if "style" in entry else "n/a")
+        kept = entry.style
+        cells.append("n/a" if kept is None else _ci(kept.violation_rate, kept.violation_ci95))
     return cells
 
 
-def _goal_rows(label: str, env: str, entry: dict[str, Any], cost: str, style: bool) -> list[list[str]]:
+def _goal_rows(label: str, env: str, entry: Scores, cost: str, style: bool) -> list[list[str]]:
     """One row over every goal, or (under a goal region) one for seen and one for unseen goals."""
-    if "goals" not in entry:
+    if not entry.goals:
         return [[label, env, "all", *_cells(entry, style), cost]]
-    return [
-        [label, env, part, *_cells(part_entry, style), cost] for part, part_entry in entry["goals"].items()
-    ]
+    return [[label, env, part, *_cells(part_entry, style), cost] for part, part_entry in entry.goals.items()]
 
 
-def _cost(entry: dict[str, Any]) -> str:
-    if entry.get("kind") == "replay":
+def _cost(entry: Scores) -> str:
+    if entry.kind == "replay":
         return "no training: the nearest-goal demonstration's actions"
-    if entry.get("kind") == "bc":
-        return f"no env step ({entry['train_epochs']} epochs, {entry['train_wall_s']:.1f} s)"
-    return f"{entry['train_env_steps']} env steps"
+    if entry.kind == "bc":
+        return f"no env step ({entry.train_epochs} epochs, {entry.train_wall_s:.1f} s)"
+    return f"{entry.train_env_steps} env steps"
 
 
 def baseline_columns(style: bool) -> tuple[str, ...]:
@@ -78,14 +75,14 @@ def baseline_columns(style: bool) -> tuple[str, ...]:
     )
 
 
-def _peer_label(peers: PeerResults, agent: dict[str, Any]) -> str:
-    if agent["method"] == TRUE_REWARD_AGENT:
+def _peer_label(peers: PeerResults, agent: Scores) -> str:
+    if agent.method == TRUE_REWARD_AGENT:
         return f"true reward -> {peers.generator.upper()} (peers' yardstick)"
-    return PEER_LABELS[agent["method"]]
+    return PEER_LABELS[agent.method]
 
 
-def _peer_cost(agent: dict[str, Any]) -> str:
-    return f"{agent['train_env_steps']} env steps ({agent['train_wall_s']:.0f} s)"
+def _peer_cost(agent: Scores) -> str:
+    return f"{agent.train_env_steps} env steps ({agent.train_wall_s:.0f} s)"
 
 
 def baseline_rows(
@@ -126,7 +123,7 @@ def baseline_rows(
                     "",
                 ]
             )
-        for agent in (a for a in transfer.agents if a["env_id"] == env):
+        for agent in (a for a in transfer.agents if a.env_id == env):
             rows += _goal_rows(_agent_label(agent), label, agent, _agent_cost(agent), style)
     return rows
 
@@ -151,29 +148,29 @@ def baseline_finding(
     if "bc" not in policies:
         return None
 
-    def rate(entry: dict[str, Any]) -> str:
-        lo, hi = entry["success_ci95"]
-        text = f"{entry['success_rate']:.2f} ({lo:.2f}-{hi:.2f})"
-        if "style" in entry:
-            text += f" / {entry['style']['violation_rate']:.2f}"
+    def rate(entry: Scores) -> str:
+        lo, hi = entry.success_ci95
+        text = f"{entry.success_rate:.2f} ({lo:.2f}-{hi:.2f})"
+        if entry.style is not None:
+            text += f" / {entry.style.violation_rate:.2f}"
         return text
 
     mixtures = ", ".join(
         f"{m} {rate(policies[f'{m}/mixture'])}" for m in methods if f"{m}/mixture" in policies
     )
-    measure = "Success / style violation" if "style" in policies["bc"] else "Success"
+    measure = "Success / style violation" if policies["bc"].style is not None else "Success"
     text = f"{measure} in {env_id}: behaviour cloning {rate(policies['bc'])}"
     if mixtures:
         text += f", the IRL mixtures {mixtures}"
-    if "unseen" in policies["bc"].get("goals", {}):
-        text += f"; on unseen goals BC {rate(policies['bc']['goals']['unseen'])}"
+    if "unseen" in policies["bc"].goals:
+        text += f"; on unseen goals BC {rate(policies['bc'].goals['unseen'])}"
     if peers is not None and peers.agents:
 
         def trained(yardstick: bool) -> str:
             return ", ".join(
-                f"{_peer_label(peers, a)} {rate(a)} after {a['train_env_steps']} env steps"
+                f"{_peer_label(peers, a)} {rate(a)} after {a.train_env_steps} env steps"
                 for a in peers.agents
-                if (a["method"] == TRUE_REWARD_AGENT) == yardstick
+                if (a.method == TRUE_REWARD_AGENT) == yardstick
             )
 
         leads = {
@@ -187,13 +184,13 @@ def baseline_finding(
 
         def agents(true_reward: bool, start: str = SCRATCH) -> str:
             return ", ".join(
-                ("" if true_reward else f"{a['method']} ")
-                + f"in {a['env_id']} {rate(a)}"
-                + (f" (unseen goals {rate(a['goals']['unseen'])})" if "unseen" in a.get("goals", {}) else "")
+                ("" if true_reward else f"{a.method} ")
+                + f"in {a.env_id} {rate(a)}"
+                + (f" (unseen goals {rate(a.goals['unseen'])})" if "unseen" in a.goals else "")
                 for a in transfer.agents
-                if (a["method"] == TRUE_REWARD_AGENT) == true_reward
-                and a["method"] != TASK_ONLY_AGENT
-                and a.get("start", SCRATCH) == start
+                if (a.method == TRUE_REWARD_AGENT) == true_reward
+                and a.method != TASK_ONLY_AGENT
+                and (a.start or SCRATCH) == start
             )
 
         for env, scored in transfer.as_they_are.items():
@@ -209,7 +206,7 @@ def baseline_finding(
             text += "; the same learner on the true reward: " + part
         if transfer.fine_tune:
             sources = ", ".join(
-                f"in {a['env_id']} {rate(a)}" for a in transfer.agents if a["method"] == TASK_ONLY_AGENT
+                f"in {a.env_id} {rate(a)}" for a in transfer.agents if a.method == TASK_ONLY_AGENT
             )
             start = "the given agent" if transfer.fine_tune_from else "each env's task-only agent"
             text += f"; {start} ({sources}) fine-tuned on the recovered rewards: "

@@ -63,12 +63,12 @@ def evaluation_lead(evaluation: EvaluationRecord) -> str:
         "disjoint from training; success = end-effector within 5 cm of the goal at the last step. "
         "Normalised scores are (score - random) / (expert - random)."
     )
-    if evaluation.policies["expert"].get("scored_on") == "demonstrations":
+    if evaluation.policies["expert"].scored_on == "demonstrations":
         lead += (
             " The demonstrations were imported ([demos] source): the expert row holds their own scores, "
             "computed from their states, and there is no expert to play the evaluation episodes."
         )
-    if any(entry.get("scored_on") == "mu" for entry in evaluation.policies.values()):
+    if any(entry.scored_on == "mu" for entry in evaluation.policies.values()):
         lead += (
             f" {MU_MARK.strip()} An apprentice in no mixture is scored on the episodes the loop estimated "
             "its mu from (the learn stage's mu seeds, fewer episodes, also disjoint from training): only the "
@@ -81,28 +81,24 @@ def table_rows(evaluation: EvaluationRecord) -> list[list[str]]:
     """One row of formatted cells per policy, in the order expert, random, apprentices, mixtures."""
     rows = []
     for name, entry in evaluation.policies.items():
-        lo, hi = entry["success_ci95"]
-        rlo, rhi = entry["return_ci95"]
+        lo, hi = entry.success_ci95
+        rlo, rhi = entry.return_ci95
         style = []
-        if "style" in entry:
-            kept = entry["style"]
-            vlo, vhi = kept["violation_ci95"]
-            style = [
-                f"{kept['violation_rate']:.3f} ({vlo:.3f}-{vhi:.3f})",
-                f"{kept['mean_violating_steps']:.2f}",
-            ]
-            if "min_clearance" in kept:
-                style.append(f"{kept['min_clearance']:.3f}")
+        if (kept := entry.style) is not None:
+            vlo, vhi = kept.violation_ci95
+            style = [f"{kept.violation_rate:.3f} ({vlo:.3f}-{vhi:.3f})", f"{kept.mean_violating_steps:.2f}"]
+            if kept.min_clearance is not None:
+                style.append(f"{kept.min_clearance:.3f}")
         rows.append(
             [
-                name + {"mu": MU_MARK, "demonstrations": DEMOS_MARK}.get(entry.get("scored_on", ""), ""),
-                f"{entry['success_rate']:.3f} ({lo:.3f}-{hi:.3f})",
-                f"{entry['mean_return']:.2f} ({rlo:.2f} to {rhi:.2f})",
+                name + {"mu": MU_MARK, "demonstrations": DEMOS_MARK}.get(entry.scored_on, ""),
+                f"{entry.success_rate:.3f} ({lo:.3f}-{hi:.3f})",
+                f"{entry.mean_return:.2f} ({rlo:.2f} to {rhi:.2f})",
                 *style,
-                _fmt(entry["normalised_success_rate"]),
-                _fmt(entry["normalised_mean_return"]),
-                f"{entry['mu_distance']:.4f}",
-                str(entry["train_env_steps"]),
+                _fmt(entry.normalised_success_rate),
+                _fmt(entry.normalised_mean_return),
+                f"{entry.mu_distance:.4f}",
+                str(entry.train_env_steps),
             ]
         )
     return rows
@@ -129,18 +125,18 @@ def style_finding(evaluation: EvaluationRecord, methods: list[str]) -> str | Non
     broken = "enters the zone" if style == "avoid" else "breaks the top-down approach"
 
     def rate(name: str) -> str:
-        kept = policies[name]["style"]
-        lo, hi = kept["violation_ci95"]
-        return f"{100 * kept['violation_rate']:.0f}% (95% CI {100 * lo:.0f}-{100 * hi:.0f}%)"
+        kept = policies[name].style
+        assert kept is not None, "a style run scores every policy's style"
+        lo, hi = kept.violation_ci95
+        return f"{100 * kept.violation_rate:.0f}% (95% CI {100 * lo:.0f}-{100 * hi:.0f}%)"
 
     mixtures = ", ".join(
-        f"the {m} mixture in {rate(f'{m}/mixture')} with success "
-        f"{policies[f'{m}/mixture']['success_rate']:.2f}"
+        f"the {m} mixture in {rate(f'{m}/mixture')} with success {policies[f'{m}/mixture'].success_rate:.2f}"
         for m in methods
     )
     return (
         f"The task-only agent {broken} in {rate('task-only')} of episodes "
-        f"(success {policies['task-only']['success_rate']:.2f}), the expert in {rate('expert')}"
+        f"(success {policies['task-only'].success_rate:.2f}), the expert in {rate('expert')}"
         f"{', ' + mixtures if mixtures else ''}."
     )
 

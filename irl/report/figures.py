@@ -55,9 +55,9 @@ def plot_distance_and_success(
         its = h.iterations
         left.plot([it.index for it in its], [it.distance_to_expert for it in its], marker="o", label=method)
         apprentices = [it.index for it in its[1:]]
-        success = [evaluation.policies[f"{method}/apprentice_{i}"]["success_rate"] for i in apprentices]
+        success = [evaluation.policies[f"{method}/apprentice_{i}"].success_rate for i in apprentices]
         right.plot(apprentices, success, marker="o", label=method)
-    right.axhline(evaluation.policies["expert"]["success_rate"], color="green", ls="--", label="expert")
+    right.axhline(evaluation.policies["expert"].success_rate, color="green", ls="--", label="expert")
     left.set(
         xlabel="iteration i (0 = random)",
         ylabel="||mu^(i) - mu_E||_2",
@@ -81,9 +81,9 @@ def plot_style_per_iteration(
     policies = evaluation.policies
     for method, h in histories.items():
         indices = [it.index for it in h.iterations[1:]]
-        kept = [policies[f"{method}/apprentice_{i}"]["style"] for i in indices]
-        rates = np.array([k["violation_rate"] for k in kept])
-        bounds = np.array([k["violation_ci95"] for k in kept]).reshape(-1, 2)
+        kept = [policies[f"{method}/apprentice_{i}"].style for i in indices]
+        rates = np.array([k.violation_rate for k in kept if k is not None])
+        bounds = np.array([k.violation_ci95 for k in kept if k is not None]).reshape(-1, 2)
         left.errorbar(
             indices,
             rates,
@@ -92,11 +92,11 @@ def plot_style_per_iteration(
             capsize=3,
             label=method,
         )
-        success = [policies[f"{method}/apprentice_{i}"]["success_rate"] for i in indices]
+        success = [policies[f"{method}/apprentice_{i}"].success_rate for i in indices]
         right.plot(indices, success, marker="o", label=method)
     for name, colour in (("task-only", "red"), ("expert", "green")):
-        left.axhline(policies[name]["style"]["violation_rate"], color=colour, ls="--", label=name)
-        right.axhline(policies[name]["success_rate"], color=colour, ls="--", label=name)
+        left.axhline(policies[name].violation_rate or 0.0, color=colour, ls="--", label=name)
+        right.axhline(policies[name].success_rate, color=colour, ls="--", label=name)
     left.set(
         xlabel="iteration i",
         ylabel="violation rate",
@@ -147,7 +147,7 @@ def plot_mu_components(histories: dict[str, HistoryRecord], evaluation: Evaluati
     names = next(iter(histories.values())).components
     bars = {"mu_E (demonstrations)": evaluation.mu_expert_demos}
     for method in histories:
-        bars[f"{method} mixture (evaluated)"] = evaluation.policies[f"{method}/mixture"]["mu"]
+        bars[f"{method} mixture (evaluated)"] = evaluation.policies[f"{method}/mixture"].mu or []
     fig, ax = new_figure(figsize=(7, 4))
     width = 0.8 / len(bars)
     for j, (label, mu) in enumerate(bars.items()):
