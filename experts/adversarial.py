@@ -23,7 +23,7 @@ import numpy as np
 
 from common.errors import UserError
 from experts.bc import INPUT_KEYS, policy_inputs
-from experts.envs import GoalFilter, make_env
+from experts.envs import EnvSettings, GoalFilter, RewardFn, make_env
 from experts.episodes import Episodes
 from experts.seeding import Stream, derived_seed
 
@@ -117,8 +117,6 @@ def demonstration_trajectories(demos: Episodes) -> list[Any]:
 
 #: Called at each budget with (budget, the generator, the discriminator's reward network or None).
 Keep = Callable[[int, Any, Any], None]
-#: A reward of (achieved goal, desired goal), as :class:`experts.envs.LearnedReward` takes it.
-RewardFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 def _generator_envs(
@@ -129,16 +127,8 @@ def _generator_envs(
 
     def env_maker(index: int) -> Callable[[], gym.Env]:
         seed = derived_seed(settings.seed, f"peers/{settings.method}/env", index)
-        return lambda: GoalInputs(
-            make_env(
-                env_id,
-                horizon=horizon,
-                stream=Stream.PEERS_TRAIN,
-                seed=seed,
-                reward_fn=reward_fn,
-                goal_ok=goal_ok,
-            )
-        )
+        env = EnvSettings(env_id, horizon, Stream.PEERS_TRAIN, seed, reward_fn=reward_fn, goal_ok=goal_ok)
+        return lambda: GoalInputs(make_env(env))
 
     return DummyVecEnv([env_maker(i) for i in range(N_ENVS)])
 

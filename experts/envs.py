@@ -274,29 +274,40 @@ class JointAngles(gym.ObservationWrapper):
         return {**observation, "observation": np.concatenate([own, angles.astype(own.dtype)])}
 
 
-def make_env(
-    env_id: str,
-    *,
-    horizon: int,
-    stream: Stream,
-    seed: int,
-    reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
-    goal_ok: GoalFilter | None = None,
-    variant: EnvVariant = PLAIN,
-) -> gym.Env:
-    """A fixed-horizon, reseeding env; with ``reward_fn`` the learner sees only that reward; with
-    ``goal_ok`` only goals it accepts are drawn; ``variant`` adds joint angles or drawn starts."""
-    base = make_base_env(env_id)
-    if goal_ok is not None:
-        restrict_goals(base, goal_ok)
-    env: gym.Env = FixedHorizon(base, horizon)
-    if variant.starts is not None:
-        env = RandomStart(env, variant.starts)
-    if variant.joint_angles:
+#: A learned reward: r(achieved_goal, desired_goal), batched over leading axes.
+RewardFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class EnvSettings:
+    """Everything an env of this project is made from: the panda-gym task, the fixed horizon, the seed
+    stream and root its resets draw from, the learned reward that replaces the task's (None: the task's
+    own), the goals it may draw (None: all) and how it departs from panda-gym (:class:`EnvVariant`).
+    Picklable where its functions are (rollout workers and the sweep's tasks receive it)."""
+
+    env_id: str
+    horizon: int
+    stream: Stream
+    seed: int
+    reward_fn: RewardFn | None = None
+    goal_ok: GoalFilter | None = None
+    variant: EnvVariant = PLAIN
+
+
+def make_env(settings: EnvSettings) -> gym.Env:
+    """A fixed-horizon, reseeding env; with a ``reward_fn`` the learner sees only that reward; with
+    ``goal_ok`` only goals it accepts are drawn; the ``variant`` adds joint angles or drawn starts."""
+    base = make_base_env(settings.env_id)
+    if settings.goal_ok is not None:
+        restrict_goals(base, settings.goal_ok)
+    env: gym.Env = FixedHorizon(base, settings.horizon)
+    if settings.variant.starts is not None:
+        env = RandomStart(env, settings.variant.starts)
+    if settings.variant.joint_angles:
         env = JointAngles(env)
-    env = ReseedEachReset(env, stream, seed)
-    if reward_fn is not None:
-        env = LearnedReward(env, reward_fn)
+    env = ReseedEachReset(env, settings.stream, settings.seed)
+    if settings.reward_fn is not None:
+        env = LearnedReward(env, settings.reward_fn)
     return env
 
 

@@ -11,7 +11,16 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from experts.envs import PLAIN, TRUE_REWARD, TRUE_SUCCESS, EnvVariant, GoalFilter, count_env_steps, make_env
+from experts.envs import (
+    PLAIN,
+    TRUE_REWARD,
+    TRUE_SUCCESS,
+    EnvSettings,
+    EnvVariant,
+    GoalFilter,
+    count_env_steps,
+    make_env,
+)
 from experts.episodes import Episodes
 from experts.filming import Camera, film_episode
 from experts.policies import PolicySpec
@@ -26,9 +35,7 @@ class _LockstepEnvs:
     ) -> None:
         self.horizon = horizon
         self.envs = [
-            make_env(
-                env_id, horizon=horizon, stream=Stream.EVALUATION, seed=i, goal_ok=goal_ok, variant=variant
-            )
+            make_env(EnvSettings(env_id, horizon, Stream.EVALUATION, i, goal_ok=goal_ok, variant=variant))
             for i in range(n_envs)
         ]
 

@@ -26,9 +26,8 @@ from stable_baselines3.td3.policies import MultiInputPolicy
 
 from common.errors import NumericalError, UserError, first_line
 from common.files import atomic_path
-from experts.envs import PLAIN, EnvVariant, GoalFilter, make_env
+from experts.envs import EnvSettings, make_env
 from experts.episodes import Episodes
-from experts.seeding import Stream
 
 
 class _PolicyWarmup:
@@ -257,30 +256,9 @@ def start_from_policy(model: BaseAlgorithm, path: Path) -> None:
     model.random_warmup = False  # type: ignore[attr-defined]
 
 
-def training_env(
-    env_id: str,
-    horizon: int,
-    stream: Stream,
-    seed: int,
-    reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
-    goal_ok: GoalFilter | None = None,
-    variant: EnvVariant = PLAIN,
-) -> DummyVecEnv:
+def training_env(settings: EnvSettings) -> DummyVecEnv:
     """One monitored env in a DummyVecEnv: HER calls ``compute_reward`` on env 0 only."""
-
-    def build() -> Monitor:
-        env = make_env(
-            env_id,
-            horizon=horizon,
-            stream=stream,
-            seed=seed,
-            reward_fn=reward_fn,
-            goal_ok=goal_ok,
-            variant=variant,
-        )
-        return Monitor(env)
-
-    return DummyVecEnv([build])
+    return DummyVecEnv([lambda: Monitor(make_env(settings))])
 
 
 def add_episodes(
@@ -318,24 +296,19 @@ def _state(episodes: Episodes, episode: int, step: int) -> dict[str, np.ndarray]
 
 def train(
     settings: AgentSettings,
-    env_id: str,
-    horizon: int,
-    seed: int,
-    stream: Stream,
+    env: EnvSettings,
     *,
-    reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     progress_bar: bool | None = None,
     init_from: Path | None = None,
     early_stop: EarlyStop | None = None,
     replay: Episodes | None = None,
-    goal_ok: GoalFilter | None = None,
     check: PeriodicCheck | None = None,
-    variant: EnvVariant = PLAIN,
 ) -> tuple[BaseAlgorithm, dict[str, Any]]:
-    """Train a model for ``settings.timesteps`` env steps; return it with its training metrics.
+    """Train a model for ``settings.timesteps`` env steps in the env ``env`` describes (its seed is the
+    learner's too); return it with its training metrics.
 
-    With ``reward_fn`` the env's reward and ``compute_reward`` are replaced by it (apprentice training);
-    without, the learner optimises the true task reward (expert training). With ``init_from`` the
+    With ``env.reward_fn`` the env's reward and ``compute_reward`` are replaced by it (apprentice
+    training); without, the learner optimises the true task reward (expert training). With ``init_from`` the
     networks start from that saved model (a warm start): every hyperparameter comes from ``settings``,
     the optimiser and the replay buffer start fresh (so no reward of an earlier w is ever replayed), and
     the learner acts with its own noisy policy from the first step. With ``early_stop``,
@@ -343,13 +316,11 @@ def train(
     the metrics report the env steps actually taken.
     With ``replay`` (episodes already collected, e.g. the loop's random rollouts) the buffer starts with
     their transitions under ``reward_fn``; they count towards ``learning_starts``.
-    With ``goal_ok`` the env draws only the goals it accepts (a style's feasible goals); ``variant`` is the
-    env's (joint angles in the observation, drawn starts).
     With ``check`` (the expert's periodic evaluation), training ends once its score reaches its target;
     the scores are in the metrics.
     """
-    env = training_env(env_id, horizon, stream, seed, reward_fn, goal_ok, variant)
-    model, reused = _prepared_model(settings, env, seed, init_from, replay, reward_fn)
+    vec_env = training_env(env)
+    model, reused = _prepared_model(settings, vec_env, env.seed, init_from, replay, env.reward_fn)
     checker = None if check is None else _PeriodicCheckCallback(check)
     stops: list[BaseCallback] = [] if checker is None else [checker]
     if early_stop is not None:
@@ -358,7 +329,7 @@ def train(
     progress_bar = sys.stderr.isatty() if progress_bar is None else progress_bar
     model.learn(total_timesteps=settings.timesteps, progress_bar=progress_bar, callback=CallbackList(stops))
     wall = time.perf_counter() - start
-    env.close()
+    vec_env.close()
     if not all(torch.isfinite(p).all() for p in model.policy.parameters()):
         raise NumericalError(
             f"{settings.algo.upper()} training diverged (non-finite network weights); lower learning_rate"

@@ -29,7 +29,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from common.errors import UserError
 from common.files import read_json, write_json
 from experts.ceiling import plain_step_ms
-from experts.envs import make_base_env, make_env
+from experts.envs import EnvSettings, make_base_env, make_env
 from experts.episodes import Episodes
 from experts.policies import PolicySpec, Saved, SB3Policy
 from experts.rollouts import RolloutRunner
@@ -106,13 +106,12 @@ def bench_rollouts(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any
     seeds = episode_seeds(Stream.EVALUATION, run.seed, episodes)
     with tempfile.TemporaryDirectory() as tmp:
         settings = agent_settings(config.apprentice, config.features.gamma)
-        model = build_model(
-            settings, training_env(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0), seed=0
-        )
+        training = EnvSettings(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0)
+        model = build_model(settings, training_env(training), seed=0)
         path = Path(tmp) / "policy.zip"
         save_model(model, path)
         policy = SB3Policy(model)
-        env = make_env(run.env_id, horizon=run.horizon, stream=Stream.EVALUATION, seed=0)
+        env = make_env(EnvSettings(run.env_id, run.horizon, Stream.EVALUATION, 0))
         start = time.perf_counter()
         for seed in seeds:
             obs, _ = env.reset(seed=int(seed))
@@ -174,7 +173,7 @@ def bench_training(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any
     on random batches (:mod:`experts.ceiling`), all in this process."""
     run = config.run
     settings = agent_settings(config.apprentice, config.features.gamma)
-    env = training_env(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0)
+    env = training_env(EnvSettings(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0))
     model = build_model(settings, env, seed=0)
     assert isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None
     model.learn(total_timesteps=settings.learning_starts + settings.batch_size)  # a buffer to sample

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from experts.envs import make_env
+from experts.envs import EnvSettings, make_env
 from experts.filming import Camera, film_episode
 from experts.policies import Scripted
 from experts.rollouts import RolloutRunner
@@ -15,7 +15,7 @@ def test_a_filmed_episode_is_the_one_a_rollout_on_its_seed_plays():
     seed = int(episode_seeds(Stream.EVALUATION, 0, 1)[0])
     with RolloutRunner("PandaReach-v3", 50, n_envs=1, goal_ok=style.goal_ok) as runner:
         played = runner.run(Scripted(style=style), np.array([seed]))
-    env = make_env("PandaReach-v3", horizon=50, stream=Stream.EVALUATION, seed=0, goal_ok=style.goal_ok)
+    env = make_env(EnvSettings("PandaReach-v3", 50, Stream.EVALUATION, 0, goal_ok=style.goal_ok))
     camera = Camera(width=64, height=48, every=4, zone=((0.0, 0.0, 0.15), 0.05))
     frames = film_episode(env, Scripted(style=style).build(0), seed, 50, camera)
     assert frames.shape == (1 + 12 + 1, 48, 64, 3) and frames.dtype == np.uint8  # start, every 4th, the last

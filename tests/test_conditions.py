@@ -7,6 +7,7 @@ import pytest
 from common.errors import UserError
 from experts.envs import (
     TRUE_REWARD,
+    EnvSettings,
     EnvVariant,
     StartBox,
     make_env,
@@ -32,7 +33,7 @@ BOX = StartBox((-0.08, -0.10, 0.12), (0.12, 0.10, 0.28))
 
 
 def _env(variant, env_id="PandaReach-v3", seed=0):
-    return make_env(env_id, horizon=20, stream=Stream.EVALUATION, seed=seed, variant=variant)
+    return make_env(EnvSettings(env_id, 20, Stream.EVALUATION, seed, variant=variant))
 
 
 def test_drawn_starts_lie_in_the_box_and_leave_the_goal_alone():
@@ -124,13 +125,15 @@ def test_each_learner_builds_relabels_with_the_learned_reward_and_loads(tmp_path
     settings = AgentSettings(algo=algo, **TINY)
     model, metrics = train(
         settings,
-        "PandaReach-v3",
-        20,
-        seed=0,
-        stream=Stream.TRANSFER_TRAIN,
-        reward_fn=lambda ag, dg: phi(ag, dg) @ w,
+        EnvSettings(
+            "PandaReach-v3",
+            20,
+            Stream.TRANSFER_TRAIN,
+            0,
+            reward_fn=lambda ag, dg: phi(ag, dg) @ w,
+            variant=EnvVariant(joint_angles=True, starts=BOX),
+        ),
         progress_bar=False,
-        variant=EnvVariant(joint_angles=True, starts=BOX),
     )
     assert metrics["timesteps"] == 150 and metrics["algo"] == algo
     assert true_reward_calls == []
@@ -149,7 +152,7 @@ def test_each_learner_builds_relabels_with_the_learned_reward_and_loads(tmp_path
 
 
 def test_entropy_learners_add_no_action_noise():
-    env = training_env("PandaReach-v3", 20, Stream.TRANSFER_TRAIN, 0)
+    env = training_env(EnvSettings("PandaReach-v3", 20, Stream.TRANSFER_TRAIN, 0))
     for algo in ("sac", "tqc"):
         assert build_model(AgentSettings(algo=algo, **TINY), env, seed=0).action_noise is None
     assert build_model(AgentSettings(algo="td3", **TINY), env, seed=0).action_noise is not None

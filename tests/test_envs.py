@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from common.errors import UserError
-from experts.envs import TRUE_REWARD, make_env
+from experts.envs import TRUE_REWARD, EnvSettings, make_env
 from experts.policies import Random, Saved, Scripted, ScriptedReacher
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds, stream_of
@@ -15,7 +15,7 @@ def _goals(env, resets, seed=None):
 
 
 def test_reaching_the_goal_never_ends_the_episode():
-    env = make_env("PandaReach-v3", horizon=50, stream=Stream.EVALUATION, seed=0)
+    env = make_env(EnvSettings("PandaReach-v3", 50, Stream.EVALUATION, 0))
     obs, _ = env.reset(seed=3)
     policy = ScriptedReacher()
     flags, successes = [], []
@@ -32,7 +32,7 @@ def test_reaching_the_goal_never_ends_the_episode():
 
 def test_same_seed_same_goals_on_every_reset_and_other_seeds_differ():
     def goals(seed):
-        env = make_env("PandaReach-v3", horizon=50, stream=Stream.APPRENTICE_TRAIN, seed=seed)
+        env = make_env(EnvSettings("PandaReach-v3", 50, Stream.APPRENTICE_TRAIN, seed))
         out = _goals(env, 5)
         env.close()
         return out
@@ -67,7 +67,9 @@ def test_worker_processes_give_the_same_episodes(tmp_path):
     from experts.training import AgentSettings, build_model, save_model, training_env
 
     settings = AgentSettings("td3", 1, 1e-3, 8, 0.05, 0.95, (8,), 100, 10, "future", 2, "none", 0.0)
-    model = build_model(settings, training_env("PandaReach-v3", 10, Stream.APPRENTICE_TRAIN, 0), seed=0)
+    model = build_model(
+        settings, training_env(EnvSettings("PandaReach-v3", 10, Stream.APPRENTICE_TRAIN, 0)), seed=0
+    )
     save_model(model, tmp_path / "model.zip")
     seeds = episode_seeds(Stream.EVALUATION, 0, 7)
     for spec in (Random((0, 1)), Saved(tmp_path / "model.zip")):
@@ -82,7 +84,7 @@ def test_worker_processes_give_the_same_episodes(tmp_path):
 
 def test_unknown_env_id_is_a_user_error():
     with pytest.raises(UserError, match="unknown env id"):
-        make_env("PandaFly-v9", horizon=50, stream=Stream.EVALUATION, seed=0)
+        make_env(EnvSettings("PandaFly-v9", 50, Stream.EVALUATION, 0))
 
 
 def test_env_steps_are_counted_in_this_process_and_in_rollout_workers():

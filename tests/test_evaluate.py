@@ -3,6 +3,7 @@ networks equal another's is played once."""
 
 import numpy as np
 
+from experts.envs import EnvSettings
 from experts.policies import Saved, Scripted, behaviour_digest
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
@@ -15,10 +16,7 @@ from tests.conftest import TINY
 def test_a_mixture_from_its_components_episodes_equals_rolling_it_out(tmp_path):
     model, _ = train(
         AgentSettings(algo="td3", **{**TINY, "timesteps": 120}),
-        "PandaReach-v3",
-        20,
-        0,
-        Stream.APPRENTICE_TRAIN,
+        EnvSettings("PandaReach-v3", 20, Stream.APPRENTICE_TRAIN, 0),
     )
     save_model(model, tmp_path / "a.zip")
     policies = [Scripted(1.0), Saved(tmp_path / "a.zip")]
@@ -36,9 +34,9 @@ def test_a_mixture_from_its_components_episodes_equals_rolling_it_out(tmp_path):
 def test_models_with_equal_networks_have_one_behaviour_digest(tmp_path):
     settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 120})
     for name in ("a", "b"):  # the same seed twice: equal networks, files saved at different times
-        model, _ = train(settings, "PandaReach-v3", 20, 0, Stream.APPRENTICE_TRAIN)
+        model, _ = train(settings, EnvSettings("PandaReach-v3", 20, Stream.APPRENTICE_TRAIN, 0))
         save_model(model, tmp_path / f"{name}.zip")
-    other, _ = train(settings, "PandaReach-v3", 20, 1, Stream.APPRENTICE_TRAIN)
+    other, _ = train(settings, EnvSettings("PandaReach-v3", 20, Stream.APPRENTICE_TRAIN, 1))
     save_model(other, tmp_path / "c.zip")
     assert behaviour_digest(tmp_path / "a.zip") == behaviour_digest(tmp_path / "b.zip")
     assert behaviour_digest(tmp_path / "a.zip") != behaviour_digest(tmp_path / "c.zip")

@@ -16,6 +16,7 @@ import pytest
 import irl.maths.solver
 from common.errors import NumericalError, UserError
 from common.files import write_json, write_npz
+from experts.envs import EnvSettings
 from irl.cli import main
 from irl.maths.loop import run_irl
 from irl.pipeline.history import load_history
@@ -238,10 +239,10 @@ def test_model_with_other_spaces_is_refused(tmp_path):
 
     settings = AgentSettings("td3", 1, 1e-3, 8, 0.05, 0.95, (8,), 100, 10, "future", 2, "none", 0.0)
     joints = build_model(
-        settings, training_env("PandaReachJoints-v3", 50, Stream.APPRENTICE_TRAIN, 0), seed=0
+        settings, training_env(EnvSettings("PandaReachJoints-v3", 50, Stream.APPRENTICE_TRAIN, 0)), seed=0
     )
     save_model(joints, tmp_path / "joints.zip")
-    reach = make_env("PandaReach-v3", horizon=50, stream=Stream.EVALUATION, seed=0)
+    reach = make_env(EnvSettings("PandaReach-v3", 50, Stream.EVALUATION, 0))
     with pytest.raises(UserError, match="has action_space Box.*retrain it with --force"):
         load_model(tmp_path / "joints.zip", like=reach)
     reach.close()

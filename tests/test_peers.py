@@ -14,7 +14,7 @@ import pytest
 
 from experts.adversarial import ROUND_STEPS, GoalInputs
 from experts.bc import policy_inputs
-from experts.envs import make_env
+from experts.envs import EnvSettings, make_env
 from experts.policies import Generator
 from experts.seeding import Stream
 from irl.cli import main
@@ -106,7 +106,7 @@ def test_nothing_to_train_is_one_line_exit_2(capsys, tmp_path, write_config):
 
 
 def test_goal_inputs_flatten_state_then_goal():
-    env = GoalInputs(make_env("PandaReach-v3", horizon=5, stream=Stream.EVALUATION, seed=0))
+    env = GoalInputs(make_env(EnvSettings("PandaReach-v3", 5, Stream.EVALUATION, 0)))
     flat, _ = env.reset(seed=3)
     raw, _ = env.unwrapped.reset(seed=3)  # the same reset, unflattened
     assert env.observation_space.shape == flat.shape == (9,)
@@ -121,7 +121,7 @@ def test_a_saved_generator_plays_as_sb3_predicts(tmp_path, algo):
     SB3's predict does."""
     import stable_baselines3
 
-    env = GoalInputs(make_env("PandaReach-v3", horizon=5, stream=Stream.EVALUATION, seed=0))
+    env = GoalInputs(make_env(EnvSettings("PandaReach-v3", 5, Stream.EVALUATION, 0)))
     model = getattr(stable_baselines3, algo)("MlpPolicy", env, seed=0)
     model.save(tmp_path / "generator.zip")
     policy = Generator(tmp_path / "generator.zip").build(0)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from common.errors import UserError
-from experts.envs import make_env
+from experts.envs import EnvSettings, make_env
 from experts.policies import Scripted
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
@@ -94,13 +94,13 @@ def test_above_metrics_on_an_approach_from_below_and_one_from_above():
 @pytest.mark.parametrize("name", STYLES)
 def test_a_style_env_draws_only_goals_the_style_can_be_kept_for(name):
     style = Style(name)
-    env = make_env("PandaReach-v3", horizon=5, stream=Stream.EVALUATION, seed=0, goal_ok=style.goal_ok)
+    env = make_env(EnvSettings("PandaReach-v3", 5, Stream.EVALUATION, 0, goal_ok=style.goal_ok))
     goals = np.array([env.reset(seed=s)[0]["desired_goal"] for s in range(60)])
     assert style.goal_ok(goals).all()
     again = env.reset(seed=7)[0]["desired_goal"]
     np.testing.assert_array_equal(again, goals[7])  # a reset seed still fixes the goal
     env.close()
-    plain = make_env("PandaReach-v3", horizon=5, stream=Stream.EVALUATION, seed=0)
+    plain = make_env(EnvSettings("PandaReach-v3", 5, Stream.EVALUATION, 0))
     unfiltered = np.array([plain.reset(seed=s)[0]["desired_goal"] for s in range(60)])
     plain.close()
     assert not style.goal_ok(unfiltered).all()  # the filter did something
@@ -275,7 +275,7 @@ def test_a_run_without_irl_methods_scores_the_baselines_as_a_full_run_does(style
 
 
 def test_an_impossible_goal_filter_is_a_user_error():
-    env = make_env("PandaReach-v3", horizon=5, stream=Stream.EVALUATION, seed=0, goal_ok=lambda g: False)
+    env = make_env(EnvSettings("PandaReach-v3", 5, Stream.EVALUATION, 0, goal_ok=lambda g: False))
     with pytest.raises(UserError, match="no goal"):
         env.reset(seed=0)
     env.close()
@@ -291,13 +291,8 @@ def test_a_trained_style_expert_learns_r_star_and_her_relabels_with_it(true_rewa
     style = config.run_style
     model, _ = train(
         AgentSettings(algo="td3", **{**TINY, "timesteps": 250}),
-        "PandaReach-v3",
-        50,
-        seed=0,
-        stream=Stream.EXPERT_TRAIN,
-        reward_fn=true_reward(config),
+        EnvSettings("PandaReach-v3", 50, Stream.EXPERT_TRAIN, 0, true_reward(config), style.goal_ok),
         progress_bar=False,
-        goal_ok=style.goal_ok,
     )
     assert true_reward_calls == []
     rewards, achieved, desired = sampled_rewards(model)
@@ -314,13 +309,8 @@ def test_a_style_apprentice_sees_only_w_dot_phi_never_r_star_or_the_task_reward(
     reward = LinearReward.for_apprentice(phi, np.array([0.3, -1.0]))
     model, _ = train(
         AgentSettings(algo="td3", **{**TINY, "timesteps": 250}),
-        "PandaReach-v3",
-        50,
-        seed=1,
-        stream=Stream.APPRENTICE_TRAIN,
-        reward_fn=reward,
+        EnvSettings("PandaReach-v3", 50, Stream.APPRENTICE_TRAIN, 1, reward, style.goal_ok),
         progress_bar=False,
-        goal_ok=style.goal_ok,
     )
     assert true_reward_calls == []
     rewards, achieved, desired = sampled_rewards(model)

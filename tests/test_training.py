@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from common.errors import UserError
+from experts.envs import EnvSettings
 from experts.policies import SB3Policy
 from experts.seeding import Stream
 from experts.training import AgentSettings, EarlyStop, PeriodicCheck, load_model, save_model, train
@@ -16,7 +17,7 @@ from tests.conftest import TINY, sampled_rewards
 def test_tiny_training_runs_saves_and_loads(tmp_path, algo, noise):
     settings = AgentSettings(algo=algo, **{**TINY, "noise": noise})
     model, metrics = train(
-        settings, "PandaReach-v3", 50, seed=0, stream=Stream.EXPERT_TRAIN, progress_bar=False
+        settings, EnvSettings("PandaReach-v3", 50, Stream.EXPERT_TRAIN, 0), progress_bar=False
     )
     assert metrics["timesteps"] == 150 and model.num_timesteps == 150
     path = tmp_path / "model.zip"
@@ -37,11 +38,9 @@ def test_apprentice_never_sees_the_true_reward(true_reward_calls):
     settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 250})
     model, _ = train(
         settings,
-        "PandaReach-v3",
-        50,
-        seed=0,
-        stream=Stream.APPRENTICE_TRAIN,
-        reward_fn=lambda ag, dg: phi(ag, dg) @ w,
+        EnvSettings(
+            "PandaReach-v3", 50, Stream.APPRENTICE_TRAIN, 0, reward_fn=lambda ag, dg: phi(ag, dg) @ w
+        ),
         progress_bar=False,
     )
     assert true_reward_calls == []
@@ -55,11 +54,9 @@ def _apprentice(settings, w=None, seed=0, **options):
     phi, w = get_feature_map("reach_rbf"), np.ones(4) if w is None else w
     return train(
         settings,
-        "PandaReach-v3",
-        50,
-        seed=seed,
-        stream=Stream.APPRENTICE_TRAIN,
-        reward_fn=lambda ag, dg: phi(ag, dg) @ w,
+        EnvSettings(
+            "PandaReach-v3", 50, Stream.APPRENTICE_TRAIN, seed, reward_fn=lambda ag, dg: phi(ag, dg) @ w
+        ),
         progress_bar=False,
         **options,
     )
@@ -103,12 +100,11 @@ def test_a_periodic_check_scores_every_so_many_steps_and_ends_training_at_its_ta
 
     settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 300})
     check = PeriodicCheck(60, score, 1.0)
-    _, metrics = train(settings, "PandaReach-v3", 50, 0, Stream.EXPERT_TRAIN, check=check)
+    expert_env = EnvSettings("PandaReach-v3", 50, Stream.EXPERT_TRAIN, 0)
+    _, metrics = train(settings, expert_env, check=check)
     assert scored == [60, 120, 180] and metrics["timesteps"] == 180 and metrics["stopped_early"]
     assert [c["score"] for c in metrics["checks"]] == [0.5, 0.5, 1.0]
-    _, metrics = train(
-        settings, "PandaReach-v3", 50, 0, Stream.EXPERT_TRAIN, check=PeriodicCheck(100, lambda m: 0.0, 1.0)
-    )
+    _, metrics = train(settings, expert_env, check=PeriodicCheck(100, lambda m: 0.0, 1.0))
     assert metrics["timesteps"] == 300 and not metrics["stopped_early"]  # the budget is the cap
     assert [c["timesteps"] for c in metrics["checks"]] == [100, 200, 300]
 
@@ -117,7 +113,7 @@ def test_a_periodic_check_scores_every_so_many_steps_and_ends_training_at_its_ta
 def test_the_lean_policy_call_acts_exactly_as_sb3_predict(algo):
     from experts.training import build_model, training_env
 
-    env = training_env("PandaReach-v3", 50, Stream.APPRENTICE_TRAIN, 0)
+    env = training_env(EnvSettings("PandaReach-v3", 50, Stream.APPRENTICE_TRAIN, 0))
     model = build_model(AgentSettings(algo=algo, **TINY), env, seed=0)
     rng = np.random.default_rng(0)
     obs = {
@@ -227,7 +223,7 @@ def test_the_projects_policy_and_optimiser_train_exactly_as_sb3s_stock_ones():
 
     trained = []
     for build in (lambda env: build_model(settings, env, seed=3), stock):
-        model = build(training_env("PandaReach-v3", 20, Stream.APPRENTICE_TRAIN, 0))
+        model = build(training_env(EnvSettings("PandaReach-v3", 20, Stream.APPRENTICE_TRAIN, 0)))
         model.learn(total_timesteps=settings.timesteps)  # one after the other: both draw noise from numpy
         trained.append(model)
     ours, theirs = trained

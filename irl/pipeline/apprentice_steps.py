@@ -20,7 +20,7 @@ from irl.pipeline.freshness import Log
 from irl.pipeline.iteration_store import IterationStore
 from irl.pipeline.rundir import APPRENTICE_MODEL, MU_EPISODES
 from irl.pipeline.shared_work import SharedWork
-from irl.pipeline.wiring import agent_settings, feature_map_of, features_of, rollout_runner
+from irl.pipeline.wiring import agent_settings, env_settings, feature_map_of, features_of, rollout_runner
 
 
 class ApprenticeSteps:
@@ -76,15 +76,10 @@ class ApprenticeSteps:
         seed = apprentice_seed(self.config.run.seed, index)
         model, metrics = train(
             self.scratch if parent is None else self.warm,
-            self.config.run.env_id,
-            self.config.run.horizon,
-            seed,
-            Stream.APPRENTICE_TRAIN,
-            reward_fn=reward,
+            env_settings(self.config, Stream.APPRENTICE_TRAIN, seed, reward_fn=reward),
             init_from=parent_model,
             early_stop=self.early_stop(reward),
             replay=self.replayed_episodes() if parent is None else None,
-            goal_ok=self.config.goal_filter(),
         )
         if metrics["stopped_early"]:
             self._say(f"iteration {index}: matched the expert under w after {metrics['timesteps']} env steps")

@@ -20,7 +20,7 @@ from irl.maths.stats import summarise_true_task
 from irl.maths.style import summarise_style
 from irl.pipeline.job import StageJob
 from irl.pipeline.schemas import ExpertMetrics
-from irl.pipeline.wiring import agent_settings, rollout_runner, true_reward
+from irl.pipeline.wiring import agent_settings, env_settings, rollout_runner, true_reward
 
 
 def periodic_check(config: Config, runner: RolloutRunner, scratch: Path) -> PeriodicCheck | None:
@@ -46,12 +46,7 @@ def train_expert(
     cfg, run = config.expert, config.run
     return train(
         agent_settings(cfg, cfg.gamma),
-        run.env_id,
-        run.horizon,
-        run.seed,
-        Stream.EXPERT_TRAIN,
-        reward_fn=true_reward(config),
-        goal_ok=config.goal_filter(),
+        env_settings(config, Stream.EXPERT_TRAIN, run.seed, reward_fn=true_reward(config)),
         check=periodic_check(config, runner, scratch),
         progress_bar=progress_bar,
     )

@@ -6,7 +6,7 @@ import time
 from common.files import write_json
 from experts.seeding import Stream
 from irl.pipeline.job import StageJob
-from irl.pipeline.wiring import agent_settings
+from irl.pipeline.wiring import agent_settings, env_settings
 
 
 def run_task_only(job: StageJob) -> None:
@@ -26,9 +26,7 @@ def run_task_only(job: StageJob) -> None:
     run, settings = config.run, agent_settings(config.apprentice, config.features.gamma)
     log(f"task-only: training {settings.algo.upper()} + HER on the task reward ({settings.timesteps} steps)")
     start = time.perf_counter()
-    model, metrics = train(
-        settings, run.env_id, run.horizon, run.seed, Stream.TASK_ONLY_TRAIN, goal_ok=config.goal_filter()
-    )
+    model, metrics = train(settings, env_settings(config, Stream.TASK_ONLY_TRAIN, run.seed))
     save_model(model, paths.task_only_model)
     write_json(
         paths.task_only_metrics,

@@ -66,7 +66,14 @@ from irl.pipeline.rundir import (
     transfer_agent_name,
 )
 from irl.pipeline.schemas import Scores, TransferResults, scores_from
-from irl.pipeline.wiring import agent_settings, env_variant, feature_map_of, rollout_runner, true_weights
+from irl.pipeline.wiring import (
+    agent_settings,
+    env_settings,
+    env_variant,
+    feature_map_of,
+    rollout_runner,
+    true_weights,
+)
 
 #: [transfer] keys added after the first agents were kept, with the values those agents were made with:
 #: a key at that value is left out of the agent's digest, so those agents stay reusable.
@@ -148,13 +155,9 @@ def _train_and_score(
     start = time.perf_counter()
     model, metrics = train(
         settings,
-        env_id,
-        run.horizon,
-        seed,
-        Stream.TRANSFER_TRAIN,
-        reward_fn=reward,
-        goal_ok=config.goal_filter(),
-        variant=runner.variant,
+        env_settings(
+            config, Stream.TRANSFER_TRAIN, seed, reward_fn=reward, env_id=env_id, variant=runner.variant
+        ),
         init_from=None if source is None else paths.transfer_agent(TASK_ONLY_AGENT, env_id) / "model.zip",
     )
     with staged_folder(folder) as staging:
@@ -215,11 +218,7 @@ def check_fine_tune_source(config: Config) -> None:
         raise UserError(f"{named} does not exist; give the path of a saved agent (.zip), or '' to train one")
     model = load_model(path)
     env = make_env(
-        env_id,
-        horizon=config.run.horizon,
-        stream=Stream.TRANSFER_TRAIN,
-        seed=0,
-        variant=env_variant(config, env_id),
+        env_settings(config, Stream.TRANSFER_TRAIN, 0, env_id=env_id, variant=env_variant(config, env_id))
     )
     wrong = [k for k in ("observation_space", "action_space") if getattr(model, k) != getattr(env, k)]
     env.close()

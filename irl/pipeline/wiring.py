@@ -17,8 +17,9 @@ from features import FeatureMap, LinearReward, get_feature_map
 from irl.config import JOINT_CONTROL_ENVS, AgentConfig, Config
 
 if TYPE_CHECKING:
-    from experts.envs import EnvVariant
+    from experts.envs import EnvSettings, EnvVariant, RewardFn
     from experts.rollouts import RolloutRunner
+    from experts.seeding import Stream
     from experts.training import AgentSettings
 
 
@@ -34,6 +35,30 @@ def agent_settings(section: AgentConfig, gamma: float) -> "AgentSettings":
 def feature_map_of(config: Config) -> FeatureMap:
     """phi of the run: [features] map with the [style] geometry."""
     return get_feature_map(config.features.map, config.style.geometry())
+
+
+def env_settings(
+    config: Config,
+    stream: "Stream",
+    seed: int,
+    *,
+    reward_fn: "RewardFn | None" = None,
+    env_id: str | None = None,
+    variant: "EnvVariant | None" = None,
+) -> "EnvSettings":
+    """An env of the run (or of ``env_id``, as ``variant`` changes it): its horizon and the goals its
+    style can be kept for, reset from ``stream`` and ``seed``; with ``reward_fn`` in place of the task's."""
+    from experts.envs import PLAIN, EnvSettings
+
+    return EnvSettings(
+        env_id or config.run.env_id,
+        config.run.horizon,
+        stream,
+        seed,
+        reward_fn=reward_fn,
+        goal_ok=config.goal_filter(),
+        variant=variant or PLAIN,
+    )
 
 
 def env_variant(config: Config, env_id: str) -> "EnvVariant":
