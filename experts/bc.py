@@ -71,6 +71,40 @@ def _policy_arrays(net: torch.nn.Sequential, mean: np.ndarray, scale: np.ndarray
     return arrays
 
 
+Batch = tuple[torch.Tensor, torch.Tensor]
+
+
+def _fit(
+    net: torch.nn.Sequential, train: Batch, val: Batch | None, settings: BCSettings
+) -> tuple[int, int, float]:
+    """Adam on the mean squared error of ``train``; with ``val``, stop ``patience`` epochs after the best
+    validation loss and keep that epoch's weights, else run every epoch and keep the last. Returns the
+    epochs run, the kept epoch and its validation loss (NaN without ``val``)."""
+    (xt, yt), optimiser = train, torch.optim.Adam(net.parameters(), lr=settings.learning_rate)
+    best_loss, best_epoch, best_state = float("inf"), 0, copy.deepcopy(net.state_dict())
+    epoch = 0
+    for epoch in range(1, settings.epochs + 1):
+        net.train()
+        for batch in torch.randperm(len(xt)).split(settings.batch_size):
+            optimiser.zero_grad()
+            loss = torch.nn.functional.mse_loss(net(xt[batch]), yt[batch])
+            loss.backward()
+            optimiser.step()
+        net.eval()
+        if val is None:
+            best_loss, best_epoch = float("nan"), epoch
+            continue
+        with torch.no_grad():
+            val_loss = float(torch.nn.functional.mse_loss(net(val[0]), val[1]))
+        if val_loss < best_loss:
+            best_loss, best_epoch, best_state = val_loss, epoch, copy.deepcopy(net.state_dict())
+        elif epoch - best_epoch >= settings.patience:
+            break
+    if val is not None:
+        net.load_state_dict(best_state)
+    return epoch, best_epoch, best_loss
+
+
 def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Fit the MLP on the demonstrations' (input, action) pairs; stop once the validation loss has not
     improved for ``patience`` epochs, keeping the best epoch's weights. With too few episodes to hold one
@@ -93,28 +127,7 @@ def fit_bc(demos: Episodes, settings: BCSettings) -> tuple[dict[str, np.ndarray]
     xt, yt = torch.as_tensor((x_train - mean) / scale), torch.as_tensor(np.clip(y_train, -1, 1))
     xv, yv = torch.as_tensor((x_val - mean) / scale), torch.as_tensor(np.clip(y_val, -1, 1))
     net = _network(xt.shape[1], settings.net_arch, yt.shape[1])
-    optimiser = torch.optim.Adam(net.parameters(), lr=settings.learning_rate)
-    best_loss, best_epoch, best_state = float("inf"), 0, copy.deepcopy(net.state_dict())
-    epoch = 0
-    for epoch in range(1, settings.epochs + 1):
-        net.train()
-        for batch in torch.randperm(len(xt)).split(settings.batch_size):
-            optimiser.zero_grad()
-            loss = torch.nn.functional.mse_loss(net(xt[batch]), yt[batch])
-            loss.backward()
-            optimiser.step()
-        net.eval()
-        if not validate:
-            best_loss, best_epoch = float("nan"), epoch
-            continue
-        with torch.no_grad():
-            val_loss = float(torch.nn.functional.mse_loss(net(xv), yv))
-        if val_loss < best_loss:
-            best_loss, best_epoch, best_state = val_loss, epoch, copy.deepcopy(net.state_dict())
-        elif epoch - best_epoch >= settings.patience:
-            break
-    if validate:
-        net.load_state_dict(best_state)
+    epoch, best_epoch, best_loss = _fit(net, (xt, yt), (xv, yv) if validate else None, settings)
     with torch.no_grad():
         train_loss = float(torch.nn.functional.mse_loss(net(xt), yt))
     if not np.isfinite(best_loss if validate else train_loss):

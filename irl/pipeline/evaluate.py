@@ -170,6 +170,42 @@ def _lineage_steps(history: HistoryRecord) -> dict[int, int]:
     return lineage
 
 
+def _score_apprentices(
+    board: Scoreboard,
+    runner: RolloutRunner,
+    config: Config,
+    paths: RunPaths,
+    history: HistoryRecord,
+    seeds: np.ndarray,
+    rolled_out: set[int],
+    outputs_only: bool,
+) -> dict[int, Episodes]:
+    """Every apprentice of ``history`` (with ``outputs_only``, those in ``rolled_out`` alone) on the
+    evaluation seeds where it is ``rolled_out`` (or every one is), else on its mu episodes; the episodes
+    each played, by iteration."""
+    method, lineage, played = history.method, _lineage_steps(history), {}
+    for it in history.apprentices:
+        if outputs_only and it.index not in rolled_out:
+            continue
+        if it.index in rolled_out or rolls_out_every_apprentice(config):
+            played[it.index] = board.rollouts(runner, Saved(paths.apprentice_model(method, it.index)), seeds)
+            scored_on = "evaluation"
+        else:
+            played[it.index] = load_episodes(paths.mu_episodes(method, it.index), "rerun `irl learn --force`")
+            scored_on = "mu"
+        board.add(
+            f"{method}/apprentice_{it.index}",
+            "apprentice",
+            played[it.index],
+            lineage[it.index],
+            method=method,
+            iteration=it.index,
+            t=it.t,
+            scored_on=scored_on,
+        )
+    return played
+
+
 def _score_method(
     board: Scoreboard,
     runner: RolloutRunner,
@@ -196,27 +232,8 @@ def _score_method(
     # Abbeel & Ng's other output rule: the one apprentice whose mu (the loop's estimate) is closest to mu_E.
     closest = min(history.apprentices, key=lambda it: it.distance_to_expert, default=None)
     rolled_out = {mixture.indices[j] for j in np.unique(choice)} | ({closest.index} if closest else set())
-    lineage, played = _lineage_steps(history), {}
-    for it in history.apprentices:
-        if outputs_only and it.index not in rolled_out:
-            continue
-        if it.index in rolled_out or rolls_out_every_apprentice(config):
-            played[it.index] = board.rollouts(runner, Saved(paths.apprentice_model(method, it.index)), seeds)
-            scored_on = "evaluation"
-        else:
-            played[it.index] = load_episodes(paths.mu_episodes(method, it.index), "rerun `irl learn --force`")
-            scored_on = "mu"
-        name, steps = f"{method}/apprentice_{it.index}", lineage[it.index]
-        board.add(
-            name,
-            "apprentice",
-            played[it.index],
-            steps,
-            method=method,
-            iteration=it.index,
-            t=it.t,
-            scored_on=scored_on,
-        )
+    lineage = _lineage_steps(history)
+    played = _score_apprentices(board, runner, config, paths, history, seeds, rolled_out, outputs_only)
     episodes = mixture_of([played.get(i) for i in mixture.indices], choice)
     steps = sum(it.metrics.get("timesteps", 0) for it in history.apprentices)
     board.add(

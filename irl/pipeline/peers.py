@@ -17,6 +17,7 @@ transferred here.
 
 import shutil
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -61,6 +62,36 @@ def _budget_folder(budget: int) -> str:
     return f"budget_{budget}"
 
 
+def _score_kept(
+    config: Config,
+    staging: Path,
+    method: str,
+    record: dict[str, Any],
+    mu_expert: np.ndarray,
+    runner: RolloutRunner,
+    log: Log,
+) -> Scores:
+    """The generator ``method`` kept at one budget (``record``), scored on the evaluation seeds."""
+    seeds = episode_seeds(Stream.EVALUATION, config.run.seed, config.evaluate.episodes)
+    episodes = runner.run(Generator(staging / _budget_folder(record["budget"]) / GENERATOR), seeds)
+    entry = policy_scores(
+        config,
+        episodes,
+        mu_expert,
+        kind="peer",
+        method=method,
+        budget=record["budget"],
+        train_env_steps=record["env_steps"],
+        train_wall_s=record["wall_s"],
+    )
+    violation = "" if entry.style is None else f", violation {entry.style.violation_rate:.3f}"
+    log(
+        f"peers: {method} at {record['env_steps']} env steps ({record['wall_s']:.0f} s): "
+        f"success {entry.success_rate:.3f}{violation}, ||mu - mu_E|| {entry.mu_distance:.3f}"
+    )
+    return entry
+
+
 def _train_and_score(
     config: Config,
     paths: RunPaths,
@@ -99,26 +130,7 @@ def _train_and_score(
             trained = train_yardstick(settings, reward, run.env_id, run.horizon, keep, goals)
         else:
             trained = train_peer(settings, demos, run.env_id, run.horizon, keep, goals)
-        seeds = episode_seeds(Stream.EVALUATION, config.run.seed, config.evaluate.episodes)
-        agents = []
-        for record in trained:
-            episodes = runner.run(Generator(staging / _budget_folder(record["budget"]) / GENERATOR), seeds)
-            entry = policy_scores(
-                config,
-                episodes,
-                mu_expert,
-                kind="peer",
-                method=method,
-                budget=record["budget"],
-                train_env_steps=record["env_steps"],
-                train_wall_s=record["wall_s"],
-            )
-            agents.append(entry)
-            violation = "" if entry.style is None else f", violation {entry.style.violation_rate:.3f}"
-            log(
-                f"peers: {method} at {record['env_steps']} env steps ({record['wall_s']:.0f} s): "
-                f"success {entry.success_rate:.3f}{violation}, ||mu - mu_E|| {entry.mu_distance:.3f}"
-            )
+        agents = [_score_kept(config, staging, method, record, mu_expert, runner, log) for record in trained]
         write_json(
             staging / "metrics.json",
             {"key": key, "agents": to_json_data(agents), "wall_s": round(time.perf_counter() - start, 3)},

@@ -136,6 +136,68 @@ def _env_label(transfer: TransferResults, env: str) -> str:
     return f"{env}, starts drawn in {low}-{high}"
 
 
+def _rate(entry: Scores) -> str:
+    lo, hi = entry.success_ci95
+    text = f"{entry.success_rate:.2f} ({lo:.2f}-{hi:.2f})"
+    if entry.style is not None:
+        text += f" / {entry.style.violation_rate:.2f}"
+    return text
+
+
+def _peers_clause(peers: PeerResults) -> str:
+    """GAIL and AIRL at each budget, then their generator on the true reward."""
+
+    def trained(yardstick: bool) -> str:
+        return ", ".join(
+            f"{_peer_label(peers, a)} {_rate(a)} after {a.train_env_steps} env steps"
+            for a in peers.agents
+            if (a.method == TRUE_REWARD_AGENT) == yardstick
+        )
+
+    leads = {
+        False: "adversarial imitation on the same demonstrations",
+        True: f"{peers.generator.upper()}, their generator, on the true reward",
+    }
+    return "".join(f"; {lead}: {part}" for yardstick, lead in leads.items() if (part := trained(yardstick)))
+
+
+def _transfer_clause(transfer: TransferResults, methods: list[str]) -> str:
+    """The run's policies as they are under drawn starts, the recovered rewards' agents, the yardstick,
+    and the fine-tunes with their start."""
+
+    def agents(true_reward: bool, start: str = SCRATCH) -> str:
+        return ", ".join(
+            ("" if true_reward else f"{a.method} ")
+            + f"in {a.env_id} {_rate(a)}"
+            + (f" (unseen goals {_rate(a.goals['unseen'])})" if "unseen" in a.goals else "")
+            for a in transfer.agents
+            if (a.method == TRUE_REWARD_AGENT) == true_reward
+            and a.method != TASK_ONLY_AGENT
+            and (a.start or SCRATCH) == start
+        )
+
+    text = ""
+    for env, scored in transfer.as_they_are.items():
+        kept = [n for n in ("bc", *(f"{m}/mixture" for m in methods)) if n in scored]
+        text += f"; with starts drawn in the box, in {env}, as they are: " + ", ".join(
+            f"{name} {_rate(scored[name])}" for name in kept
+        )
+    if part := agents(False):
+        text += "; fresh agents trained from scratch on the recovered rewards: " + part
+        if any("Joints" in env for env in transfer.envs):
+            text += ", where BC cannot act at all"
+    if part := agents(True):
+        text += "; the same learner on the true reward: " + part
+    if transfer.fine_tune:
+        sources = ", ".join(
+            f"in {a.env_id} {_rate(a)}" for a in transfer.agents if a.method == TASK_ONLY_AGENT
+        )
+        start = "the given agent" if transfer.fine_tune_from else "each env's task-only agent"
+        text += f"; {start} ({sources}) fine-tuned on the recovered rewards: "
+        text += agents(False, FINE_TUNED) + ", on the true reward: " + agents(True, FINE_TUNED)
+    return text
+
+
 def baseline_finding(
     evaluation: EvaluationRecord,
     transfer: TransferResults | None,
@@ -147,68 +209,17 @@ def baseline_finding(
     policies = evaluation.policies
     if "bc" not in policies:
         return None
-
-    def rate(entry: Scores) -> str:
-        lo, hi = entry.success_ci95
-        text = f"{entry.success_rate:.2f} ({lo:.2f}-{hi:.2f})"
-        if entry.style is not None:
-            text += f" / {entry.style.violation_rate:.2f}"
-        return text
-
     mixtures = ", ".join(
-        f"{m} {rate(policies[f'{m}/mixture'])}" for m in methods if f"{m}/mixture" in policies
+        f"{m} {_rate(policies[f'{m}/mixture'])}" for m in methods if f"{m}/mixture" in policies
     )
     measure = "Success / style violation" if policies["bc"].style is not None else "Success"
-    text = f"{measure} in {env_id}: behaviour cloning {rate(policies['bc'])}"
+    text = f"{measure} in {env_id}: behaviour cloning {_rate(policies['bc'])}"
     if mixtures:
         text += f", the IRL mixtures {mixtures}"
     if "unseen" in policies["bc"].goals:
-        text += f"; on unseen goals BC {rate(policies['bc'].goals['unseen'])}"
+        text += f"; on unseen goals BC {_rate(policies['bc'].goals['unseen'])}"
     if peers is not None and peers.agents:
-
-        def trained(yardstick: bool) -> str:
-            return ", ".join(
-                f"{_peer_label(peers, a)} {rate(a)} after {a.train_env_steps} env steps"
-                for a in peers.agents
-                if (a.method == TRUE_REWARD_AGENT) == yardstick
-            )
-
-        leads = {
-            False: "adversarial imitation on the same demonstrations",
-            True: f"{peers.generator.upper()}, their generator, on the true reward",
-        }
-        for yardstick, lead in leads.items():
-            if part := trained(yardstick):
-                text += f"; {lead}: {part}"
+        text += _peers_clause(peers)
     if transfer is not None:
-
-        def agents(true_reward: bool, start: str = SCRATCH) -> str:
-            return ", ".join(
-                ("" if true_reward else f"{a.method} ")
-                + f"in {a.env_id} {rate(a)}"
-                + (f" (unseen goals {rate(a.goals['unseen'])})" if "unseen" in a.goals else "")
-                for a in transfer.agents
-                if (a.method == TRUE_REWARD_AGENT) == true_reward
-                and a.method != TASK_ONLY_AGENT
-                and (a.start or SCRATCH) == start
-            )
-
-        for env, scored in transfer.as_they_are.items():
-            kept = [n for n in ("bc", *(f"{m}/mixture" for m in methods)) if n in scored]
-            text += f"; with starts drawn in the box, in {env}, as they are: " + ", ".join(
-                f"{name} {rate(scored[name])}" for name in kept
-            )
-        if part := agents(False):
-            text += "; fresh agents trained from scratch on the recovered rewards: " + part
-            if any("Joints" in env for env in transfer.envs):
-                text += ", where BC cannot act at all"
-        if part := agents(True):
-            text += "; the same learner on the true reward: " + part
-        if transfer.fine_tune:
-            sources = ", ".join(
-                f"in {a.env_id} {rate(a)}" for a in transfer.agents if a.method == TASK_ONLY_AGENT
-            )
-            start = "the given agent" if transfer.fine_tune_from else "each env's task-only agent"
-            text += f"; {start} ({sources}) fine-tuned on the recovered rewards: "
-            text += agents(False, FINE_TUNED) + ", on the true reward: " + agents(True, FINE_TUNED)
+        text += _transfer_clause(transfer, methods)
     return text + "."
