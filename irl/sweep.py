@@ -25,6 +25,7 @@ from irl.config import load_config
 from irl.grid import Cell, cell_dir, check_cells, grid_cells
 from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log
+from irl.pipeline.history import load_history
 from irl.pipeline.records import load_evaluation, load_expert_metrics, load_transfer_results
 from irl.pipeline.rundir import SCRATCH, RunPaths, transfer_agent_name
 from irl.pipeline.schemas import Scores, TransferResults
@@ -324,6 +325,7 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
             "apprentices": s["apprentices"],
             "converged": s["stop_reason"] == "converged",
             "apprentice_env_steps": s["apprentice_env_steps"],
+            **_shortfalls(paths, m),
         }
         for m, s in summary.items()
     }
@@ -335,6 +337,15 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
     if transfer is not None:
         record["transfer"] = _transfer_scores(transfer)
     return record
+
+
+def _shortfalls(paths: RunPaths, method: str) -> dict[str, Any]:
+    """A seed's largest apprentice shortfall under its own w and how many apprentices fell short of
+    theirs (:mod:`irl.maths.shortfall`); nothing for a history written before they were recorded."""
+    history = load_history(paths.history(method), method)
+    if history.largest_shortfall is None:
+        return {}
+    return {"largest_shortfall": history.largest_shortfall, "short_of_their_w": len(history.short_of_their_w)}
 
 
 def _transfer_scores(results: TransferResults) -> dict[str, dict[str, float]]:
@@ -359,6 +370,7 @@ def scores_by_goals(name: str, entry: Scores) -> dict[str, dict[str, float]]:
             "success_rate": scored.success_rate,
             "normalised_mean_return": scored.normalised_mean_return,
             "violation_rate": scored.violation_rate,
+            "reached_and_kept_rate": scored.reached_and_kept_rate,
         }
         return {metric: value for metric, value in compared.items() if value is not None}
 
@@ -367,7 +379,7 @@ def scores_by_goals(name: str, entry: Scores) -> dict[str, dict[str, float]]:
 
 
 #: What is compared over seeds, per policy; the style's violation rate only in style runs (else None).
-SEED_METRICS = ("success_rate", "normalised_mean_return", "violation_rate")
+SEED_METRICS = ("success_rate", "normalised_mean_return", "violation_rate", "reached_and_kept_rate")
 
 
 def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]) -> dict[str, Any]:
@@ -383,9 +395,6 @@ def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]
     names = sorted({p for r in done.values() for p in r["policies"]}, key=_policy_order)
     methods = sorted({m for r in done.values() for m in r["methods"]})
 
-    def of_method(method: str, key: str) -> list[float]:
-        return [r["methods"][method][key] for r in done.values()]
-
     return {
         "seeds": list(folders),
         "finished": len(done),
@@ -399,16 +408,7 @@ def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]
             }
             for name in names
         },
-        "methods": {
-            m: {
-                "converged_seeds": sum(r["methods"][m]["converged"] for r in done.values()),
-                "apprentices": over([r["methods"][m]["apprentices"] for r in done.values()]),
-                "apprentice_env_steps": over(
-                    [r["methods"][m]["apprentice_env_steps"] for r in done.values()]
-                ),
-            }
-            for m in methods
-        },
+        "methods": {m: _method_over_seeds([r["methods"][m] for r in done.values()], over) for m in methods},
         "env_steps": over([r["env_steps"] for r in done.values()]),
         "noise_floor": over([r["noise_floor"] for r in done.values()]),
         "transfer": {
@@ -420,12 +420,28 @@ def summarise_seeds(folders: dict[int, Path], results: dict[int, dict[str, Any]]
                         if metric in r.get("transfer", {}).get(who, {})
                     ]
                 )
-                for metric in ("success_rate", "violation_rate")
+                for metric in ("success_rate", "violation_rate", "reached_and_kept_rate")
             }
             for who in sorted({w for r in done.values() for w in r.get("transfer", {})})
         },
         "wall_s": over([r["wall_s"] for r in done.values()]),
         "per_seed": {str(s): r for s, r in records.items()},
+    }
+
+
+def _method_over_seeds(
+    seeds: list[dict[str, Any]], over: Callable[[list[float]], dict[str, Any] | None]
+) -> dict[str, Any]:
+    """One method's loop over the finished seeds: how many converged, its apprentices and their env
+    steps, and (where recorded) its largest shortfall under its own w and how many fell short."""
+    return {
+        "converged_seeds": sum(s["converged"] for s in seeds),
+        "apprentices": over([s["apprentices"] for s in seeds]),
+        "apprentice_env_steps": over([s["apprentice_env_steps"] for s in seeds]),
+        **{
+            key: over([s[key] for s in seeds if key in s])
+            for key in ("largest_shortfall", "short_of_their_w")
+        },
     }
 
 

@@ -46,7 +46,7 @@ def test_rows_name_the_yardstick_and_say_why_bc_has_no_numbers_in_joint_control(
         ("bc", "PandaReachJoints-v3"),
         ("max-margin reward -> fresh agent", "PandaReachJoints-v3"),
     ]
-    assert rows[4][3:] == ["0.690 (0.640-0.690)", "0.010 (0.005-0.060)", "30000 env steps"]
+    assert rows[4][3:] == ["0.690 (0.640-0.690)", "0.010 (0.005-0.060)", "n/a", "30000 env steps"]
     assert rows[5][3] == BC_CANNOT_ACT
 
 
@@ -87,6 +87,7 @@ def test_gail_and_airl_get_a_row_per_budget_in_the_run_env_and_a_clause_in_the_f
         "all",
         "0.200 (0.150-0.200)",
         "0.300 (0.150-0.350)",
+        "n/a",
         "20480 env steps (205 s)",
     ]
     text = baseline_finding(EVALUATION, None, ["max-margin"], "PandaReach-v3", PEERS)

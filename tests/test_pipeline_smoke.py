@@ -34,6 +34,7 @@ ARTIFACTS = [
     "report/distance_success.png",
     "report/weights.png",
     "report/mu_components.png",
+    "report/shortfall.png",
     "report/paths.png",
     "report/reward_max-margin.png",
     "report/reward_projection.png",
@@ -97,7 +98,7 @@ def test_report_table_lists_every_policy(smoke_run):
     assert [r.split(" | ")[0][2:].removesuffix(" \u2020") for r in rows[1:]] == list(evaluation["policies"])
     expert_row = next(r for r in rows if r.startswith("| expert |"))
     assert re.search(r"\| 1\.000 \(0\.\d{3}-1\.000\) \|", expert_row)
-    assert html.count("data:image/png;base64,") == 7 and "<table>" in html  # 5 figures, 2 reward maps
+    assert html.count("data:image/png;base64,") == 8 and "<table>" in html  # 6 figures, 2 reward maps
     assert "Reward heat map, max-margin: the recovered reward (mean w)" in html
     assert "data:image/gif" not in html and "Rollout clips" not in html  # [report] videos = 0 there
     assert "stable-baselines3 2.9.2" in markdown and "[irl]" in markdown

@@ -51,6 +51,7 @@ def test_demonstrations_draw_only_region_goals_and_evaluation_splits_seen_from_u
         assert scores[f"bc ({part} goals)"] == {
             "success_rate": side.success_rate,
             "violation_rate": side.violation_rate,
+            "reached_and_kept_rate": side.reached_and_kept_rate,
         }
     assert list(scores_by_goals("bc", plain)) == ["bc"]
 

@@ -239,6 +239,7 @@ def test_a_style_history_compares_each_w_with_w_star(style_run):
 def test_a_style_report_has_style_columns_figures_and_the_finding(style_run):
     report = (style_run / "report" / "report.md").read_text()
     assert "violation (95% CI)" in report and "min clearance (m)" in report
+    assert "reached, style kept (95% CI)" in report  # the style's one number: reached and never broken
     assert "The task-only agent enters the zone in" in report.splitlines()[2]
     for figure in (
         "style.png",

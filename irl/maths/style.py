@@ -8,13 +8,17 @@ from features.styles import GOAL_HIGH, GOAL_LOW, Style
 from irl.maths.stats import wilson_interval
 
 
-def summarise_style(style: Style, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, Any]:
+def summarise_style(
+    style: Style, achieved_goal: np.ndarray, desired_goal: np.ndarray, final_success: np.ndarray | None = None
+) -> dict[str, Any]:
     """Style metrics of episodes of states s_0 .. s_T, each of shape (E, T + 1, 3).
 
     The states reached after actions (s_1 .. s_T) are judged: ``violation_rate`` is the share of
     episodes that ever break the rule (with its Wilson 95% interval), ``mean_violating_steps`` the mean
-    count of violating states per episode; for ``avoid`` also the smallest clearance to the zone's
-    surface over all episodes (negative: the arm was inside) and its mean per episode.
+    count of violating states per episode; with ``final_success`` (E,) ``reached_and_kept_rate``, the
+    share that reached the goal without ever breaking the rule (a policy that reaches nothing keeps no
+    style), with its interval; for ``avoid`` also the smallest clearance to the zone's surface over all
+    episodes (negative: the arm was inside) and its mean per episode.
     """
     violating = style.violating(achieved_goal[:, 1:], desired_goal[:, 1:])
     broken, episodes = int(violating.any(axis=1).sum()), int(violating.shape[0])
@@ -24,6 +28,10 @@ def summarise_style(style: Style, achieved_goal: np.ndarray, desired_goal: np.nd
         "violation_ci95": list(wilson_interval(broken, episodes)),
         "mean_violating_steps": float(violating.sum(axis=1).mean()),
     }
+    if final_success is not None:  # the one number of a style: it reached the goal and never broke it
+        kept = int(np.sum(np.asarray(final_success, dtype=bool) & ~violating.any(axis=1)))
+        entry["reached_and_kept_rate"] = kept / episodes
+        entry["reached_and_kept_ci95"] = list(wilson_interval(kept, episodes))
     if style.name == "avoid":
         per_episode = style.clearance(achieved_goal[:, 1:]).min(axis=1)
         entry["min_clearance"] = float(per_episode.min())

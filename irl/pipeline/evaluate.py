@@ -74,7 +74,11 @@ def true_task_scores(config: Config, episodes: Episodes, split: bool = True) -> 
     return Scores(
         **summarise_true_task(episodes.final_success, episodes.returns),
         style=(
-            StyleScores(**summarise_style(style, episodes.achieved_goal, episodes.desired_goal))
+            StyleScores(
+                **summarise_style(
+                    style, episodes.achieved_goal, episodes.desired_goal, episodes.final_success
+                )
+            )
             if style.active
             else None
         ),

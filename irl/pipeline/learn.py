@@ -21,9 +21,11 @@ from common.files import to_json, write_if_changed
 from common.records import write_record
 from experts.envs import env_steps
 from irl.config import Config
+from irl.maths.iteration import Iteration
 from irl.maths.loop import LoopResult, run_irl
 from irl.maths.methods import UNIFORM_MIXTURE, Method
 from irl.maths.mixture import fit_mixture
+from irl.maths.shortfall import shortfall
 from irl.maths.style import cosine_similarity, epic_distance, reference_states
 from irl.pipeline.apprentice_steps import ApprenticeSteps
 from irl.pipeline.history import iteration_to_json, load_history
@@ -161,11 +163,13 @@ def history_record(
     uniform = method in UNIFORM_MIXTURE
     mixture = fit_mixture(mu_expert, np.stack([it.mu for it in candidates]), uniform)
     noise_floor = float(expert["noise_floor"])
+    tolerance = config.apprentice.stop_gap
     iterations = tuple(
         IterationRecord(
             **iteration_to_json(it),
             distance_to_expert=float(np.linalg.norm(mu_expert - it.mu)),
             reward_vs_true=None if compare is None or it.w is None else compare(it.w),
+            **_shortfall_fields(it, expert, tolerance),
         )
         for it in result.iterations
     )
@@ -200,7 +204,20 @@ def history_record(
         ),
         apprentice_env_steps=int(sum(it.metrics.get("timesteps", 0) for it in apprentices)),
         wall_s=round(wall, 3),
+        shortfall_tolerance=tolerance,
     )
+
+
+def _shortfall_fields(it: Iteration, expert: dict[str, Any], tolerance: float) -> dict[str, Any]:
+    """An apprentice's shortfall under its own w, its standard error and whether it is the RL step's."""
+    if it.w is None:
+        return {}
+    found = shortfall(it.w, np.asarray(expert["mu"]), np.asarray(expert["stderr"]), it.mu, it.mu_stderr)
+    return {
+        "shortfall": found.value,
+        "shortfall_stderr": found.stderr,
+        "short_of_its_w": found.exceeds(tolerance),
+    }
 
 
 def reward_comparison(config: Config) -> Callable[[np.ndarray], dict[str, float]] | None:

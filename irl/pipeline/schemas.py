@@ -19,6 +19,11 @@ class IterationRecord:
     metrics: dict[str, Any]
     distance_to_expert: float
     reward_vs_true: dict[str, float] | None = None  # style runs: cosine and EPIC against w*
+    #: apprentices: (w/||w||) . (mu_E - mu) and its standard error (:mod:`irl.maths.shortfall`); whether
+    #: it exceeds what noise and the early-stop gap explain (the RL step fell short of its w)
+    shortfall: float | None = None
+    shortfall_stderr: float | None = None
+    short_of_its_w: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -58,11 +63,23 @@ class HistoryRecord:
     mixture: MixtureRecord
     apprentice_env_steps: int
     wall_s: float
+    #: the shortfall an apprentice may have beyond noise: [apprentice] stop_gap, where training may end
+    shortfall_tolerance: float = 0.0
 
     @property
     def apprentices(self) -> tuple[IterationRecord, ...]:
         """pi^(1..n), without the random policy."""
         return self.iterations[1:]
+
+    @property
+    def short_of_their_w(self) -> list[int]:
+        """The apprentices whose shortfall noise and the early-stop gap do not explain."""
+        return [it.index for it in self.apprentices if it.short_of_its_w]
+
+    @property
+    def largest_shortfall(self) -> float | None:
+        found = [it.shortfall for it in self.apprentices if it.shortfall is not None]
+        return max(found) if found else None
 
 
 @dataclass(frozen=True)
@@ -77,6 +94,9 @@ class StyleScores:
     mean_violating_steps: float
     min_clearance: float | None = None  # avoid: the smallest distance to the zone's surface (< 0: inside)
     mean_min_clearance: float | None = None
+    #: the style's one number: the share of episodes that reached the goal and never broke the style
+    reached_and_kept_rate: float | None = None
+    reached_and_kept_ci95: list[float] | None = None
 
 
 @dataclass(frozen=True)
@@ -137,6 +157,12 @@ class Scores:
     def violation_rate(self) -> float | None:
         """The style's violation rate (None outside a style run)."""
         return None if self.style is None else self.style.violation_rate
+
+    @property
+    def reached_and_kept_rate(self) -> float | None:
+        """The share of episodes that reached the goal and never broke the style (None outside a style
+        run, or where it was not recorded)."""
+        return None if self.style is None else self.style.reached_and_kept_rate
 
 
 def scores_from(data: dict[str, Any], where: str) -> Scores:

@@ -46,6 +46,8 @@ def _cells(entry: Scores, style: bool) -> list[str]:
     if style:
         kept = entry.style
         cells.append("n/a" if kept is None else _ci(kept.violation_rate, kept.violation_ci95))
+        both = None if kept is None else (kept.reached_and_kept_rate, kept.reached_and_kept_ci95)
+        cells.append("n/a" if both is None or both[1] is None else _ci(both[0] or 0.0, both[1]))
     return cells
 
 
@@ -70,7 +72,7 @@ def baseline_columns(style: bool) -> tuple[str, ...]:
         "env",
         "goals",
         "success (95% CI)",
-        *(("violation (95% CI)",) if style else ()),
+        *(("violation (95% CI)", "reached, style kept (95% CI)") if style else ()),
         "training cost",
     )
 
@@ -119,7 +121,7 @@ def baseline_rows(
                     label,
                     "all",
                     BC_CANNOT_ACT if "Joints" in env else "not evaluated",
-                    *([""] * style),
+                    *([""] * (2 * style)),
                     "",
                 ]
             )

@@ -6,6 +6,8 @@ import importlib.metadata
 from pathlib import Path
 
 from irl.pipeline.schemas import EvaluationRecord, HistoryRecord
+from irl.report.shortfall import COLUMNS as SHORTFALL_COLUMNS
+from irl.report.shortfall import NOTE as SHORTFALL_NOTE
 
 LIBRARIES = (
     "torch",
@@ -46,7 +48,8 @@ def columns(evaluation: EvaluationRecord) -> tuple[str, ...]:
     style = evaluation.style
     if style == "none":
         return COLUMNS
-    extra = ("violation (95% CI)", "violating steps") + (("min clearance (m)",) if style == "avoid" else ())
+    extra: tuple[str, ...] = ("violation (95% CI)", "reached, style kept (95% CI)", "violating steps")
+    extra += ("min clearance (m)",) if style == "avoid" else ()
     return COLUMNS[:3] + extra + COLUMNS[3:]
 
 
@@ -86,7 +89,12 @@ def table_rows(evaluation: EvaluationRecord) -> list[list[str]]:
         style = []
         if (kept := entry.style) is not None:
             vlo, vhi = kept.violation_ci95
-            style = [f"{kept.violation_rate:.3f} ({vlo:.3f}-{vhi:.3f})", f"{kept.mean_violating_steps:.2f}"]
+            both = "n/a"
+            if kept.reached_and_kept_rate is not None and kept.reached_and_kept_ci95 is not None:
+                klo, khi = kept.reached_and_kept_ci95
+                both = f"{kept.reached_and_kept_rate:.3f} ({klo:.3f}-{khi:.3f})"
+            violation = f"{kept.violation_rate:.3f} ({vlo:.3f}-{vhi:.3f})"
+            style = [violation, both, f"{kept.mean_violating_steps:.2f}"]
             if kept.min_clearance is not None:
                 style.append(f"{kept.min_clearance:.3f}")
         rows.append(
@@ -233,8 +241,33 @@ CLIPS_NOTE = (
 )
 
 
+def _rl_step_markdown(rl_step) -> list[str]:  # noqa: ANN001
+    """The apprentices under their own w: the sentence, the note, the table (nothing without rows)."""
+    if not rl_step or not rl_step[0]:
+        return []
+    rows, finding = rl_step
+    return [*([finding] if finding else []), SHORTFALL_NOTE, markdown_table(rows, SHORTFALL_COLUMNS)]
+
+
+def _rl_step_html(rl_step) -> str:  # noqa: ANN001
+    if not rl_step or not rl_step[0]:
+        return ""
+    rows, finding = rl_step
+    lead = f"<p><b>{html.escape(finding)}</b></p>" if finding else ""
+    return f"{lead}<p>{html.escape(SHORTFALL_NOTE)}</p>{html_table(rows, SHORTFALL_COLUMNS)}"
+
+
 def markdown_document(
-    rows, summary, figures, config_text, versions, evaluation, finding=None, baselines=None, clips=None
+    rows,
+    summary,
+    figures,
+    config_text,
+    versions,
+    evaluation,
+    finding=None,
+    baselines=None,
+    clips=None,
+    rl_step=None,
 ) -> str:  # noqa: ANN001
     parts = [
         "# Apprenticeship learning report",
@@ -245,6 +278,7 @@ def markdown_document(
         "## IRL runs",
         BOUNDS_NOTE,
         *[f"- {line}" for line in summary],
+        *_rl_step_markdown(rl_step),
         "## Figures",
         *[f"### {title}\n\n![{title}]({name})" for name, title in figures.items()],
         *(["## Rollout clips", CLIPS_NOTE] if clips else []),
@@ -268,6 +302,7 @@ def html_document(
     finding=None,
     baselines=None,
     clips=None,
+    rl_step=None,
 ) -> str:  # noqa: ANN001
     esc = html.escape
     lead = f"<p><b>{esc(finding)}</b></p>" if finding else ""
@@ -289,6 +324,7 @@ def html_document(
 {html_table(rows, columns(evaluation))}
 {_baselines_html(baselines)}
 <h2>IRL runs</h2><p>{esc(BOUNDS_NOTE)}</p><ul>{"".join(f"<li>{esc(s)}</li>" for s in summary)}</ul>
+{_rl_step_html(rl_step)}
 <h2>Figures</h2>{images}
 {films}
 <h2>Configuration</h2><pre>{esc(config_text)}</pre>

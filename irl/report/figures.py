@@ -23,7 +23,7 @@ def save_figure(fig: Any, path: Path) -> None:
         fig.savefig(handle, format="png", dpi=110, bbox_inches="tight")
 
 
-def _integer_iterations_and_legend(*axes: Any, fontsize: str | None = None) -> None:
+def integer_iterations_and_legend(*axes: Any, fontsize: str | None = None) -> None:
     """What every per-iteration panel ends with: whole-number iterations on x, and its legend."""
     for ax in axes:
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
@@ -69,7 +69,7 @@ def plot_distance_and_success(
         ylim=(-0.05, 1.05),
         title="True success of each apprentice",
     )
-    _integer_iterations_and_legend(left, right)
+    integer_iterations_and_legend(left, right)
     save_figure(fig, path)
 
 
@@ -109,7 +109,7 @@ def plot_style_per_iteration(
         ylim=(-0.05, 1.05),
         title="True success of each apprentice",
     )
-    _integer_iterations_and_legend(left, right, fontsize="small")
+    integer_iterations_and_legend(left, right, fontsize="small")
     save_figure(fig, path)
 
 
@@ -124,7 +124,7 @@ def plot_reward_vs_true(histories: dict[str, HistoryRecord], path: Path) -> None
     right.set(
         xlabel="iteration i", ylabel="EPIC distance", ylim=(-0.02, 1.0), title="EPIC(w^(i) . phi, w* . phi)"
     )
-    _integer_iterations_and_legend(left, right, fontsize="small")
+    integer_iterations_and_legend(left, right, fontsize="small")
     save_figure(fig, path)
 
 

@@ -32,6 +32,7 @@ from irl.report.figures import (
     plot_weights,
 )
 from irl.report.reward_maps import plot_reward_map
+from irl.report.shortfall import plot_shortfall, shortfall_finding, shortfall_rows
 
 
 def run_report(job: StageJob) -> None:
@@ -42,24 +43,11 @@ def run_report(job: StageJob) -> None:
     out = paths.report_dir
     evaluation = load_evaluation(paths.evaluation)
     histories = {m: load_history(paths.history(m), m) for m in methods}
-    style = config.run_style
-    figures = draw_loop_figures(histories, evaluation, out) if methods else {}
-    figures["paths.png"] = "End-effector paths of the expert and the chosen apprentices"
-    if style.active and methods:
-        figures["style.png"] = f"Style ({style.name}) violations and true success of each apprentice"
-        figures["reward_vs_true.png"] = "The learned reward against the true one (w*): cosine and EPIC"
-        plot_style_per_iteration(histories, evaluation, out / "style.png")
-        plot_reward_vs_true(histories, out / "reward_vs_true.png")
-    shown = chosen_policies(histories)
-    if style.active:
-        shown.insert(1, "task-only")
-    plot_paths(
-        paths.evaluation_paths, shown, config.report.path_episodes, REACH_THRESHOLD, out / "paths.png", style
-    )
-    figures.update(draw_reward_maps(job, histories))
+    figures = draw_figures(job, histories, evaluation)
     clips = write_clips(config, paths, histories, log)
     rows = table_rows(evaluation)
     summary = summary_lines(histories)
+    rl_step = (shortfall_rows(histories), shortfall_finding(histories))
     finding = style_finding(evaluation, methods)
     transfer, peers = load_transfer_results(paths), load_peer_results(paths)
     style_run = evaluation.style_run
@@ -73,19 +61,52 @@ def run_report(job: StageJob) -> None:
     write_text(
         out / "report.md",
         markdown_document(
-            rows, summary, figures, config_text, libraries, evaluation, finding, baselines, clips
+            rows, summary, figures, config_text, libraries, evaluation, finding, baselines, clips, rl_step
         ),
     )
     write_text(
         out / "index.html",
         html_document(
-            rows, summary, figures, config_text, libraries, evaluation, out, finding, baselines, clips
+            rows,
+            summary,
+            figures,
+            config_text,
+            libraries,
+            evaluation,
+            out,
+            finding,
+            baselines,
+            clips,
+            rl_step,
         ),
     )
     for stale in [*out.glob("clip_*.gif"), *out.glob("*.png")]:
         if stale.name not in figures and stale.name not in clips:  # from an earlier report of other settings
             stale.unlink()
     log(f"report: {out / 'index.html'}")
+
+
+def draw_figures(
+    job: StageJob, histories: dict[str, HistoryRecord], evaluation: EvaluationRecord
+) -> dict[str, str]:
+    """Every figure of the report but the clips: the loop's, the style's, the paths, the reward maps."""
+    config, paths = job.config, job.paths
+    out, style = paths.report_dir, config.run_style
+    figures = draw_loop_figures(histories, evaluation, out) if histories else {}
+    figures["paths.png"] = "End-effector paths of the expert and the chosen apprentices"
+    if style.active and histories:
+        figures["style.png"] = f"Style ({style.name}) violations and true success of each apprentice"
+        figures["reward_vs_true.png"] = "The learned reward against the true one (w*): cosine and EPIC"
+        plot_style_per_iteration(histories, evaluation, out / "style.png")
+        plot_reward_vs_true(histories, out / "reward_vs_true.png")
+    shown = chosen_policies(histories)
+    if style.active:
+        shown.insert(1, "task-only")
+    plot_paths(
+        paths.evaluation_paths, shown, config.report.path_episodes, REACH_THRESHOLD, out / "paths.png", style
+    )
+    figures.update(draw_reward_maps(job, histories))
+    return figures
 
 
 def draw_loop_figures(
@@ -98,11 +119,13 @@ def draw_loop_figures(
         "distance_success.png": "||mu_i - mu_E|| and true success per iteration",
         "weights.png": "Learned reward weights w per iteration, by feature component",
         "mu_components.png": "mu_E against each method's mixture, per feature component",
+        "shortfall.png": "Each apprentice's shortfall against the expert under its own w (the RL step)",
     }
     plot_margins(histories, out / "margins.png")
     plot_distance_and_success(histories, evaluation, out / "distance_success.png")
     plot_weights(histories, out / "weights.png")
     plot_mu_components(histories, evaluation, out / "mu_components.png")
+    plot_shortfall(histories, out / "shortfall.png")
     return figures
 
 

@@ -15,6 +15,7 @@ METRICS = {
     "success_rate": "true success",
     "normalised_mean_return": "normalised return",
     "violation_rate": "style violation",
+    "reached_and_kept_rate": "reached with the style kept",
 }
 
 
@@ -78,7 +79,9 @@ def write_sweep_report(summary: dict[str, Any], out: Path) -> None:
     methods = "".join(
         f"<li>{esc(m)}: converged in {s['converged_seeds']} of {summary['finished']} seeds; apprentices "
         f"{_cell(s['apprentices'], 'mean', 2)} (mean), apprentice env steps "
-        f"{_cell(s['apprentice_env_steps'], 'mean', 0)} (mean)</li>"
+        f"{_cell(s['apprentice_env_steps'], 'mean', 0)} (mean); largest shortfall under its own w "
+        f"{_cell(s.get('largest_shortfall'), 'iqm', 4)} (IQM), apprentices short of their w "
+        f"{_cell(s.get('short_of_their_w'), 'mean', 1)} (mean)</li>"
         for m, s in summary["methods"].items()
     )
     failed = (
@@ -356,7 +359,20 @@ def _curve_table(summary: dict[str, Any], metric: str) -> str:
         if any(cells[c]["policies"].get(name, {}).get(metric) for c in order)
     )
     floor = "".join(f"<td>{_cell(cells[c]['noise_floor'], 'iqm', 4)}</td>" for c in order)
-    return f"<table><tr><th>policy</th>{head}</tr>{rows}<tr><td>noise floor of mu_E</td>{floor}</tr></table>"
+    methods = sorted({m for c in order for m in cells[c]["methods"]})
+    short = "".join(
+        f"<tr><td>largest shortfall under its own w, {esc(m)}</td>"
+        + "".join(
+            f"<td>{_cell(cells[c]['methods'].get(m, {}).get('largest_shortfall'), 'iqm', 4)}</td>"
+            for c in order
+        )
+        + "</tr>"
+        for m in methods
+    )
+    return (
+        f"<table><tr><th>policy</th>{head}</tr>{rows}<tr><td>noise floor of mu_E</td>{floor}</tr>{short}"
+        "</table>"
+    )
 
 
 def write_grid_report(summary: dict[str, Any], out: Path) -> None:
@@ -373,7 +389,7 @@ def write_grid_report(summary: dict[str, Any], out: Path) -> None:
         curve = f"<p><b>{esc(finding)}</b></p><img alt='curve' src='data:image/png;base64,{image}'>"
     tables = "".join(
         f"<h3>{esc(METRICS[m])}, IQM over seeds (95% CI)</h3>{_curve_table(summary, m)}"
-        for m in ("success_rate", "violation_rate")
+        for m in ("success_rate", "violation_rate", "reached_and_kept_rate")
         if any(_metrics(c).get(m) for c in cells.values())
     )
     failed = "".join(

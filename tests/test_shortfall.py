@@ -1,0 +1,70 @@
+"""Each apprentice's shortfall against the expert under its own w: measured, recorded in the history,
+flagged where noise and the early-stop gap do not explain it, and shown in the report."""
+
+import json
+
+import numpy as np
+import pytest
+
+from irl.maths.shortfall import shortfall
+from irl.pipeline.history import load_history
+
+
+def test_the_shortfall_is_along_the_unit_w_with_both_estimates_noise():
+    found = shortfall(
+        np.array([3.0, 4.0]),
+        np.array([0.8, 0.1]),
+        np.array([0.03, 0.0]),
+        np.array([0.5, 0.1]),
+        np.array([0.04, 0.0]),
+    )
+    assert found.value == pytest.approx(0.6 * 0.3) and found.stderr == pytest.approx(0.6 * 0.05)
+    assert found.exceeds(0.1) and not found.exceeds(0.13)  # 0.18 against 0.1 + 2 x 0.03 = 0.16, and 0.19
+    better = shortfall(
+        np.array([1.0, 0.0]), np.array([0.5, 0.0]), np.zeros(2), np.array([0.6, 0.0]), np.zeros(2)
+    )
+    assert better.value == pytest.approx(-0.1) and not better.exceeds(
+        0.0
+    )  # beating the expert is no shortfall
+
+
+def test_an_apprentice_given_far_too_few_steps_is_flagged_in_history_and_report(smoke_run):
+    """The smoke config trains apprentices for 300 env steps: they reach no goal, so under their own w they
+    fall short of the scripted expert by far more than noise and the early-stop gap."""
+    for method in ("max-margin", "projection"):
+        history = load_history(smoke_run / f"irl/{method}/history.json", method)
+        assert history.shortfall_tolerance == 0.1  # [apprentice] stop_gap of the smoke config
+        for it in history.apprentices:
+            assert it.shortfall is not None and it.shortfall_stderr is not None and it.shortfall_stderr > 0
+        assert history.short_of_their_w == [1, 2]
+        assert history.largest_shortfall == max(it.shortfall for it in history.apprentices)
+    markdown = (smoke_run / "report/report.md").read_text()
+    assert "The RL step, not the IRL, is the limit at max-margin apprentice(s) 1, 2" in markdown
+    assert "| method | apprentice | w . (mu_E - mu) (2 se) | beyond noise and stop_gap |" in markdown
+    assert (smoke_run / "report/shortfall.png").is_file()
+
+
+def test_the_sweep_record_carries_each_methods_largest_shortfall(smoke_run):
+    from irl.sweep import _seed_record
+
+    record = _seed_record(smoke_run, {"status": "done", "wall_s": 1.0})
+    history = json.loads((smoke_run / "irl/projection/history.json").read_text())
+    largest = max(it["shortfall"] for it in history["iterations"][1:])
+    assert record["methods"]["projection"]["largest_shortfall"] == largest
+    assert record["methods"]["projection"]["short_of_their_w"] == 2
+
+
+@pytest.mark.slow
+def test_the_default_runs_converged_apprentices_meet_their_w(tmp_path):
+    """configs/reach.toml through its learn stage (a TD3 + HER expert, 100 demonstrations): the loop
+    converges and no apprentice falls short of its w beyond noise and the early-stop gap."""
+    from irl.cli import main
+    from tests.conftest import CONFIGS
+
+    run = tmp_path / "run"
+    for stage in ("expert", "demos", "features", "learn"):
+        assert main([stage, "--config", str(CONFIGS / "reach.toml"), "--run-dir", str(run)]) == 0
+    for method in ("max-margin", "projection"):
+        history = load_history(run / f"irl/{method}/history.json", method)
+        assert history.stop_reason == "converged"
+        assert history.short_of_their_w == [] and history.largest_shortfall is not None
