@@ -40,7 +40,10 @@ def test_an_apprentice_given_far_too_few_steps_is_flagged_in_history_and_report(
         assert history.largest_shortfall == max(it.shortfall for it in history.apprentices)
     markdown = (smoke_run / "report/report.md").read_text()
     assert "The RL step, not the IRL, is the limit at max-margin apprentice(s) 1, 2" in markdown
-    assert "| method | apprentice | w . (mu_E - mu) (2 se) | beyond noise and stop_gap |" in markdown
+    assert (
+        "| method | apprentice | w . (mu_E - mu) (2 se) | beyond noise | beyond noise and stop_gap |"
+        in markdown
+    )
     assert (smoke_run / "report/shortfall.png").is_file()
 
 
@@ -68,3 +71,27 @@ def test_the_default_runs_converged_apprentices_meet_their_w(tmp_path):
         history = load_history(run / f"irl/{method}/history.json", method)
         assert history.stop_reason == "converged"
         assert history.short_of_their_w == [] and history.largest_shortfall is not None
+
+
+def test_the_sentence_tells_a_shortfall_within_the_gap_from_none_and_from_one_beyond_it(smoke_run):
+    import dataclasses
+
+    from irl.report.shortfall import shortfall_finding
+
+    history = load_history(smoke_run / "irl/projection/history.json", "projection")
+
+    def with_shortfalls(*values):
+        its = [history.iterations[0]] + [
+            dataclasses.replace(it, shortfall=v, shortfall_stderr=0.01, short_of_its_w=v > 0.1 + 0.02)
+            for it, v in zip(history.apprentices, values, strict=True)
+        ]
+        return {"projection": dataclasses.replace(history, iterations=tuple(its))}
+
+    met = shortfall_finding(with_shortfalls(-0.02, 0.01))
+    assert met.startswith("Every apprentice is within noise of the expert under its own w")
+    inside = shortfall_finding(with_shortfalls(0.05, 0.01))  # beyond 2 se, inside stop_gap 0.1
+    assert "but 1 fall short beyond noise alone (up to 0.0500)" in inside
+    beyond = shortfall_finding(with_shortfalls(0.05, 0.3))
+    assert beyond.startswith(
+        "The RL step, not the IRL, is the limit at projection apprentice(s) 2 (up to 0.3000)"
+    )

@@ -8,7 +8,7 @@ import numpy as np
 from irl.pipeline.schemas import HistoryRecord
 from irl.report.figures import integer_iterations_and_legend, new_figure, save_figure
 
-COLUMNS = ("method", "apprentice", "w . (mu_E - mu) (2 se)", "beyond noise and stop_gap")
+COLUMNS = ("method", "apprentice", "w . (mu_E - mu) (2 se)", "beyond noise", "beyond noise and stop_gap")
 
 #: What the apprentices table says before it.
 NOTE = (
@@ -20,6 +20,10 @@ NOTE = (
 )
 
 
+def _beyond_noise(value: float | None, stderr: float | None) -> bool:
+    return value is not None and value > 2 * (stderr or 0.0)
+
+
 def shortfall_rows(histories: dict[str, HistoryRecord]) -> list[list[str]]:
     """One row per apprentice of every method that has a recorded shortfall."""
     return [
@@ -27,6 +31,7 @@ def shortfall_rows(histories: dict[str, HistoryRecord]) -> list[list[str]]:
             method,
             str(it.index),
             f"{it.shortfall:.4f} ({2 * (it.shortfall_stderr or 0.0):.4f})",
+            "yes" if _beyond_noise(it.shortfall, it.shortfall_stderr) else "no",
             "yes" if it.short_of_its_w else "no",
         ]
         for method, h in histories.items()
@@ -44,8 +49,20 @@ def shortfall_finding(histories: dict[str, HistoryRecord]) -> str | None:
     short = {m: h.short_of_their_w for m, h in recorded.items() if h.short_of_their_w}
     if not short:
         largest = max(h.largest_shortfall or 0.0 for h in recorded.values())
+        tolerance = next(iter(recorded.values())).shortfall_tolerance
+        noisy = sum(
+            _beyond_noise(it.shortfall, it.shortfall_stderr)
+            for h in recorded.values()
+            for it in h.apprentices
+        )
+        if noisy:
+            return (
+                f"No apprentice falls short of the expert under its own w by more than noise and the "
+                f"early-stop gap {tolerance:g} explain, but {noisy} fall short beyond noise alone (up to "
+                f"{largest:.4f}), inside the gap their training may stop at: the RL step may be the limit."
+            )
         return (
-            "Every apprentice is within noise and the early-stop gap of the expert under its own w "
+            "Every apprentice is within noise of the expert under its own w "
             f"(largest shortfall {largest:.4f}): the RL step met its rewards, so the margins measure the IRL."
         )
     parts = []
