@@ -324,7 +324,7 @@ def test_fine_tuned_transfer_starts_from_the_envs_task_only_agent(smoke_run, tmp
         (m, "task-only") for m in rewards
     ]
     source = next(a for a in results["agents"] if a["method"] == "task-only")
-    assert source["w"] is None  # the env's own task reward
+    assert source.get("w") is None  # the env's own task reward (a Scores row writes no unset part)
 
     def actor(path):
         return torch.cat([p.flatten() for p in load_model(run / path / "model.zip").actor.parameters()])
