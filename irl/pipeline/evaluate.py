@@ -236,7 +236,6 @@ def _score_method(
     # Abbeel & Ng's other output rule: the one apprentice whose mu (the loop's estimate) is closest to mu_E.
     closest = min(history.apprentices, key=lambda it: it.distance_to_expert, default=None)
     rolled_out = {mixture.indices[j] for j in np.unique(choice)} | ({closest.index} if closest else set())
-    lineage = _lineage_steps(history)
     played = _score_apprentices(board, runner, config, paths, history, seeds, rolled_out, outputs_only)
     episodes = mixture_of([played.get(i) for i in mixture.indices], choice)
     steps = sum(it.metrics.get("timesteps", 0) for it in history.apprentices)
@@ -249,11 +248,10 @@ def _score_method(
         lam=lam.tolist(),
         indices=mixture.indices,
     )
-    if closest is not None:
+    if closest is not None:  # always rolled out, so its apprentice row holds its episodes and cost
         index = closest.index
-        board.add(
-            f"{method}/closest", "closest", played[index], lineage[index], method=method, iteration=index
-        )
+        steps = board.scores[f"{method}/apprentice_{index}"].train_env_steps or 0
+        board.add(f"{method}/closest", "closest", played[index], steps, method=method, iteration=index)
 
 
 def score_as_they_are(config: Config, paths: RunPaths, runner: RolloutRunner, log: Log) -> dict[str, Scores]:
