@@ -25,7 +25,6 @@ from irl.config import load_config
 from irl.grid import Cell, cell_dir, check_cells, grid_cells
 from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log
-from irl.pipeline.history import load_history
 from irl.pipeline.records import load_evaluation, load_expert_metrics, load_transfer_results
 from irl.pipeline.rundir import SCRATCH, RunPaths, transfer_agent_name
 from irl.pipeline.schemas import Scores, TransferResults
@@ -325,7 +324,8 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
             "apprentices": s["apprentices"],
             "converged": s["stop_reason"] == "converged",
             "apprentice_env_steps": s["apprentice_env_steps"],
-            **_shortfalls(paths, m),
+            # the RL step under its own w (absent from summaries written before it was recorded)
+            **{k: s[k] for k in ("largest_shortfall", "short_of_their_w") if s.get(k) is not None},
         }
         for m, s in summary.items()
     }
@@ -337,15 +337,6 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
     if transfer is not None:
         record["transfer"] = _transfer_scores(transfer)
     return record
-
-
-def _shortfalls(paths: RunPaths, method: str) -> dict[str, Any]:
-    """A seed's largest apprentice shortfall under its own w and how many apprentices fell short of
-    theirs (:mod:`irl.maths.shortfall`); nothing for a history written before they were recorded."""
-    history = load_history(paths.history(method), method)
-    if history.largest_shortfall is None:
-        return {}
-    return {"largest_shortfall": history.largest_shortfall, "short_of_their_w": len(history.short_of_their_w)}
 
 
 def _transfer_scores(results: TransferResults) -> dict[str, dict[str, float]]:

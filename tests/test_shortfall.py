@@ -82,7 +82,7 @@ def test_the_sentence_tells_a_shortfall_within_the_gap_from_none_and_from_one_be
 
     def with_shortfalls(*values):
         its = [history.iterations[0]] + [
-            dataclasses.replace(it, shortfall=v, shortfall_stderr=0.01, short_of_its_w=v > 0.1 + 0.02)
+            dataclasses.replace(it, shortfall=v, shortfall_stderr=0.01)
             for it, v in zip(history.apprentices, values, strict=True)
         ]
         return {"projection": dataclasses.replace(history, iterations=tuple(its))}

@@ -163,13 +163,12 @@ def history_record(
     uniform = method in UNIFORM_MIXTURE
     mixture = fit_mixture(mu_expert, np.stack([it.mu for it in candidates]), uniform)
     noise_floor = float(expert["noise_floor"])
-    tolerance = config.apprentice.stop_gap
     iterations = tuple(
         IterationRecord(
             **iteration_to_json(it),
             distance_to_expert=float(np.linalg.norm(mu_expert - it.mu)),
             reward_vs_true=None if compare is None or it.w is None else compare(it.w),
-            **_shortfall_fields(it, expert, tolerance),
+            **_shortfall_fields(it, expert),
         )
         for it in result.iterations
     )
@@ -204,20 +203,16 @@ def history_record(
         ),
         apprentice_env_steps=int(sum(it.metrics.get("timesteps", 0) for it in apprentices)),
         wall_s=round(wall, 3),
-        shortfall_tolerance=tolerance,
+        shortfall_tolerance=config.apprentice.stop_gap,
     )
 
 
-def _shortfall_fields(it: Iteration, expert: dict[str, Any], tolerance: float) -> dict[str, Any]:
-    """An apprentice's shortfall under its own w, its standard error and whether it is the RL step's."""
+def _shortfall_fields(it: Iteration, expert: dict[str, Any]) -> dict[str, Any]:
+    """An apprentice's shortfall under its own w and its standard error (nothing for pi^(0))."""
     if it.w is None:
         return {}
     found = shortfall(it.w, np.asarray(expert["mu"]), np.asarray(expert["stderr"]), it.mu, it.mu_stderr)
-    return {
-        "shortfall": found.value,
-        "shortfall_stderr": found.stderr,
-        "short_of_its_w": found.exceeds(tolerance),
-    }
+    return {"shortfall": found.value, "shortfall_stderr": found.stderr}
 
 
 def reward_comparison(config: Config) -> Callable[[np.ndarray], dict[str, float]] | None:
@@ -251,5 +246,7 @@ def write_irl_summary(config: Config, paths: RunPaths) -> None:
             "mixture_relative_distance": h.mixture.relative_distance,
             "apprentice_env_steps": h.apprentice_env_steps,
             "wall_s": h.wall_s,
+            "largest_shortfall": h.largest_shortfall,
+            "short_of_their_w": len(h.short_of_their_w),
         }
     write_if_changed(paths.irl_summary, to_json(summary))

@@ -5,6 +5,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from common.records import from_json_data
+from irl.maths.shortfall import Shortfall
 
 
 @dataclass(frozen=True)
@@ -19,11 +20,16 @@ class IterationRecord:
     metrics: dict[str, Any]
     distance_to_expert: float
     reward_vs_true: dict[str, float] | None = None  # style runs: cosine and EPIC against w*
-    #: apprentices: (w/||w||) . (mu_E - mu) and its standard error (:mod:`irl.maths.shortfall`); whether
-    #: it exceeds what noise and the early-stop gap explain (the RL step fell short of its w)
+    #: apprentices: (w/||w||) . (mu_E - mu) and its standard error (:mod:`irl.maths.shortfall`)
     shortfall: float | None = None
     shortfall_stderr: float | None = None
-    short_of_its_w: bool | None = None
+
+    def beyond(self, tolerance: float) -> bool:
+        """Whether its shortfall exceeds what noise and ``tolerance`` explain (False where none is
+        recorded): with the early-stop gap, the RL step fell short of its w."""
+        if self.shortfall is None or self.shortfall_stderr is None:
+            return False
+        return Shortfall(self.shortfall, self.shortfall_stderr).exceeds(tolerance)
 
 
 @dataclass(frozen=True)
@@ -74,7 +80,7 @@ class HistoryRecord:
     @property
     def short_of_their_w(self) -> list[int]:
         """The apprentices whose shortfall noise and the early-stop gap do not explain."""
-        return [it.index for it in self.apprentices if it.short_of_its_w]
+        return [it.index for it in self.apprentices if it.beyond(self.shortfall_tolerance)]
 
     @property
     def largest_shortfall(self) -> float | None:

@@ -20,10 +20,6 @@ NOTE = (
 )
 
 
-def _beyond_noise(value: float | None, stderr: float | None) -> bool:
-    return value is not None and value > 2 * (stderr or 0.0)
-
-
 def shortfall_rows(histories: dict[str, HistoryRecord]) -> list[list[str]]:
     """One row per apprentice of every method that has a recorded shortfall."""
     return [
@@ -31,8 +27,8 @@ def shortfall_rows(histories: dict[str, HistoryRecord]) -> list[list[str]]:
             method,
             str(it.index),
             f"{it.shortfall:.4f} ({2 * (it.shortfall_stderr or 0.0):.4f})",
-            "yes" if _beyond_noise(it.shortfall, it.shortfall_stderr) else "no",
-            "yes" if it.short_of_its_w else "no",
+            "yes" if it.beyond(0.0) else "no",
+            "yes" if it.beyond(h.shortfall_tolerance) else "no",
         ]
         for method, h in histories.items()
         for it in h.apprentices
@@ -46,15 +42,11 @@ def shortfall_finding(histories: dict[str, HistoryRecord]) -> str | None:
     recorded = {m: h for m, h in histories.items() if h.largest_shortfall is not None}
     if not recorded:
         return None
+    tolerance = next(iter(recorded.values())).shortfall_tolerance  # [apprentice] stop_gap: one per run
     short = {m: h.short_of_their_w for m, h in recorded.items() if h.short_of_their_w}
     if not short:
         largest = max(h.largest_shortfall or 0.0 for h in recorded.values())
-        tolerance = next(iter(recorded.values())).shortfall_tolerance
-        noisy = sum(
-            _beyond_noise(it.shortfall, it.shortfall_stderr)
-            for h in recorded.values()
-            for it in h.apprentices
-        )
+        noisy = sum(it.beyond(0.0) for h in recorded.values() for it in h.apprentices)
         if noisy:
             return (
                 f"No apprentice falls short of the expert under its own w by more than noise and the "
@@ -70,7 +62,6 @@ def shortfall_finding(histories: dict[str, HistoryRecord]) -> str | None:
         h = recorded[method]
         worst = max(it.shortfall or 0.0 for it in h.apprentices if it.index in indices)
         parts.append(f"{method} apprentice(s) {', '.join(map(str, indices))} (up to {worst:.4f})")
-    tolerance = next(iter(recorded.values())).shortfall_tolerance
     return (
         "The RL step, not the IRL, is the limit at "
         + "; ".join(parts)
@@ -89,7 +80,7 @@ def plot_shortfall(histories: dict[str, HistoryRecord], path: Path) -> None:
         value = np.array([it.shortfall for it in its], dtype=np.float64)
         error = 2 * np.array([it.shortfall_stderr or 0.0 for it in its])
         ax.errorbar(index, value, yerr=error, marker="o", capsize=3, label=method)
-        flagged = np.array([bool(it.short_of_its_w) for it in its], dtype=bool)
+        flagged = np.array([it.beyond(h.shortfall_tolerance) for it in its], dtype=bool)
         if flagged.any():
             ax.scatter(index[flagged], value[flagged], s=160, facecolors="none", edgecolors="red")
     tolerance = next(iter(histories.values())).shortfall_tolerance if histories else 0.0
