@@ -3,7 +3,9 @@
 import base64
 import html
 import importlib.metadata
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from irl.pipeline.schemas import EvaluationRecord, HistoryRecord
 from irl.report.shortfall import COLUMNS as SHORTFALL_COLUMNS
@@ -257,77 +259,75 @@ def _rl_step_html(rl_step) -> str:  # noqa: ANN001
     return f"{lead}<p>{html.escape(SHORTFALL_NOTE)}</p>{html_table(rows, SHORTFALL_COLUMNS)}"
 
 
-def markdown_document(
-    rows,
-    summary,
-    figures,
-    config_text,
-    versions,
-    evaluation,
-    finding=None,
-    baselines=None,
-    clips=None,
-    rl_step=None,
-) -> str:  # noqa: ANN001
+@dataclass(frozen=True)
+class ReportContent:
+    """What the report's Markdown and HTML both show: the main table's rows, the IRL summary lines, the
+    figures and clips (file name -> title), the configuration and library versions, and the optional
+    parts: the style finding, the baselines (columns, rows, finding) and the RL step (rows, finding)."""
+
+    rows: list[list[str]]
+    summary: list[str]
+    figures: dict[str, str]
+    config_text: str
+    versions: dict[str, str]
+    evaluation: EvaluationRecord
+    finding: str | None = None
+    baselines: Any = None
+    clips: dict[str, str] = field(default_factory=dict)
+    rl_step: Any = None
+
+
+def markdown_document(content: ReportContent) -> str:
+    c = content
     parts = [
         "# Apprenticeship learning report",
-        *([finding] if finding else []),
-        evaluation_lead(evaluation),
-        markdown_table(rows, columns(evaluation)),
-        *_baselines_markdown(baselines),
+        *([c.finding] if c.finding else []),
+        evaluation_lead(c.evaluation),
+        markdown_table(c.rows, columns(c.evaluation)),
+        *_baselines_markdown(c.baselines),
         "## IRL runs",
         BOUNDS_NOTE,
-        *[f"- {line}" for line in summary],
-        *_rl_step_markdown(rl_step),
+        *[f"- {line}" for line in c.summary],
+        *_rl_step_markdown(c.rl_step),
         "## Figures",
-        *[f"### {title}\n\n![{title}]({name})" for name, title in figures.items()],
-        *(["## Rollout clips", CLIPS_NOTE] if clips else []),
-        *[f"### {title}\n\n![{title}]({name})" for name, title in (clips or {}).items()],
+        *[f"### {title}\n\n![{title}]({name})" for name, title in c.figures.items()],
+        *(["## Rollout clips", CLIPS_NOTE] if c.clips else []),
+        *[f"### {title}\n\n![{title}]({name})" for name, title in c.clips.items()],
         "## Configuration",
-        f"```toml\n{config_text}```",
+        f"```toml\n{c.config_text}```",
         "## Library versions",
-        *[f"- {k} {v}" for k, v in versions.items()],
+        *[f"- {k} {v}" for k, v in c.versions.items()],
     ]
     return "\n\n".join(parts) + "\n"
 
 
-def html_document(
-    rows,
-    summary,
-    figures,
-    config_text,
-    versions,
-    evaluation,
-    out: Path,
-    finding=None,
-    baselines=None,
-    clips=None,
-    rl_step=None,
-) -> str:  # noqa: ANN001
+def html_document(content: ReportContent, out: Path) -> str:
+    """The self-contained ``index.html``: figures and clips of ``out`` embedded."""
+    c = content
     esc = html.escape
-    lead = f"<p><b>{esc(finding)}</b></p>" if finding else ""
+    lead = f"<p><b>{esc(c.finding)}</b></p>" if c.finding else ""
     images = "".join(
         f"<h3>{esc(title)}</h3><img alt='{esc(title)}' src='data:image/png;base64,"
         f"{base64.b64encode((out / name).read_bytes()).decode()}'>"
-        for name, title in figures.items()
+        for name, title in c.figures.items()
     )
     films = "".join(
         f"<figure style='display:inline-block'><img alt='{esc(title)}' src='data:image/gif;base64,"
         f"{base64.b64encode((out / name).read_bytes()).decode()}'>"
         f"<figcaption>{esc(title)}</figcaption></figure>"
-        for name, title in (clips or {}).items()
+        for name, title in c.clips.items()
     )
     films = f"<h2>Rollout clips</h2><p>{esc(CLIPS_NOTE)}</p>{films}" if films else ""
     return f"""{html_head("Apprenticeship learning report")}
 <h1>Apprenticeship learning report</h1>{lead}
-<p>{esc(evaluation_lead(evaluation))}</p>
-{html_table(rows, columns(evaluation))}
-{_baselines_html(baselines)}
-<h2>IRL runs</h2><p>{esc(BOUNDS_NOTE)}</p><ul>{"".join(f"<li>{esc(s)}</li>" for s in summary)}</ul>
-{_rl_step_html(rl_step)}
+<p>{esc(evaluation_lead(c.evaluation))}</p>
+{html_table(c.rows, columns(c.evaluation))}
+{_baselines_html(c.baselines)}
+<h2>IRL runs</h2><p>{esc(BOUNDS_NOTE)}</p><ul>{"".join(f"<li>{esc(s)}</li>" for s in c.summary)}</ul>
+{_rl_step_html(c.rl_step)}
 <h2>Figures</h2>{images}
 {films}
-<h2>Configuration</h2><pre>{esc(config_text)}</pre>
-<h2>Library versions</h2><ul>{"".join(f"<li>{esc(k)} {esc(v)}</li>" for k, v in versions.items())}</ul>
+<h2>Configuration</h2><pre>{esc(c.config_text)}</pre>
+<h2>Library versions</h2><ul>{"".join(f"<li>{esc(k)} {esc(v)}</li>" for k, v in c.versions.items())}</ul>
 </body></html>
 """

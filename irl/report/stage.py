@@ -14,6 +14,7 @@ from irl.pipeline.wiring import feature_map_of, true_weights
 from irl.report.baselines import baseline_columns, baseline_finding, baseline_rows
 from irl.report.clips import write_clips
 from irl.report.document import (
+    ReportContent,
     html_document,
     markdown_document,
     style_finding,
@@ -56,30 +57,20 @@ def run_report(job: StageJob) -> None:
         baseline_rows(evaluation, transfer, methods, config.run.env_id, peers),
         baseline_finding(evaluation, transfer, methods, config.run.env_id, peers),
     )
-    config_text = paths.config.read_text(encoding="utf-8")
-    libraries = versions()
-    write_text(
-        out / "report.md",
-        markdown_document(
-            rows, summary, figures, config_text, libraries, evaluation, finding, baselines, clips, rl_step
-        ),
+    content = ReportContent(
+        rows,
+        summary,
+        figures,
+        paths.config.read_text(encoding="utf-8"),
+        versions(),
+        evaluation,
+        finding,
+        baselines,
+        clips,
+        rl_step,
     )
-    write_text(
-        out / "index.html",
-        html_document(
-            rows,
-            summary,
-            figures,
-            config_text,
-            libraries,
-            evaluation,
-            out,
-            finding,
-            baselines,
-            clips,
-            rl_step,
-        ),
-    )
+    write_text(out / "report.md", markdown_document(content))
+    write_text(out / "index.html", html_document(content, out))
     for stale in [*out.glob("clip_*.gif"), *out.glob("*.png")]:
         if stale.name not in figures and stale.name not in clips:  # from an earlier report of other settings
             stale.unlink()
