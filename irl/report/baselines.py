@@ -5,6 +5,7 @@ yardstick."""
 
 from irl.pipeline.rundir import FINE_TUNED, SCRATCH, TASK_ONLY_AGENT, TRUE_REWARD_AGENT
 from irl.pipeline.schemas import EvaluationRecord, PeerResults, Scores, TransferResults
+from irl.report.document import rate_cell
 
 BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this env takes 7 joint-angle steps"
 
@@ -36,18 +37,14 @@ def _agent_cost(agent: Scores) -> str:
     return f"{agent.timesteps} env steps{more}"
 
 
-def _ci(rate: float, ci: list[float]) -> str:
-    lo, hi = ci
-    return f"{rate:.3f} ({lo:.3f}-{hi:.3f})"
-
-
 def _cells(entry: Scores, style: bool) -> list[str]:
-    cells = [_ci(entry.success_rate, entry.success_ci95)]
+    cells = [rate_cell(entry.success_rate, entry.success_ci95)]
     if style:
         kept = entry.style
-        cells.append("n/a" if kept is None else _ci(kept.violation_rate, kept.violation_ci95))
-        both = None if kept is None else (kept.reached_and_kept_rate, kept.reached_and_kept_ci95)
-        cells.append("n/a" if both is None or both[1] is None else _ci(both[0] or 0.0, both[1]))
+        cells.append("n/a" if kept is None else rate_cell(kept.violation_rate, kept.violation_ci95))
+        cells.append(
+            "n/a" if kept is None else rate_cell(kept.reached_and_kept_rate, kept.reached_and_kept_ci95)
+        )
     return cells
 
 

@@ -45,6 +45,14 @@ def _fmt(value: float | None, digits: int = 3) -> str:
     return "n/a" if value is None else f"{value:.{digits}f}"
 
 
+def rate_cell(rate: float | None, ci: list[float] | None) -> str:
+    """A rate with its 95% interval, as every table of the report shows one ("n/a" where unrecorded)."""
+    if rate is None or ci is None:
+        return "n/a"
+    lo, hi = ci
+    return f"{rate:.3f} ({lo:.3f}-{hi:.3f})"
+
+
 def columns(evaluation: EvaluationRecord) -> tuple[str, ...]:
     """The table's columns: the style's only in a style run."""
     style = evaluation.style
@@ -86,23 +94,20 @@ def table_rows(evaluation: EvaluationRecord) -> list[list[str]]:
     """One row of formatted cells per policy, in the order expert, random, apprentices, mixtures."""
     rows = []
     for name, entry in evaluation.policies.items():
-        lo, hi = entry.success_ci95
         rlo, rhi = entry.return_ci95
         style = []
         if (kept := entry.style) is not None:
-            vlo, vhi = kept.violation_ci95
-            both = "n/a"
-            if kept.reached_and_kept_rate is not None and kept.reached_and_kept_ci95 is not None:
-                klo, khi = kept.reached_and_kept_ci95
-                both = f"{kept.reached_and_kept_rate:.3f} ({klo:.3f}-{khi:.3f})"
-            violation = f"{kept.violation_rate:.3f} ({vlo:.3f}-{vhi:.3f})"
-            style = [violation, both, f"{kept.mean_violating_steps:.2f}"]
+            style = [
+                rate_cell(kept.violation_rate, kept.violation_ci95),
+                rate_cell(kept.reached_and_kept_rate, kept.reached_and_kept_ci95),
+                f"{kept.mean_violating_steps:.2f}",
+            ]
             if kept.min_clearance is not None:
                 style.append(f"{kept.min_clearance:.3f}")
         rows.append(
             [
                 name + {"mu": MU_MARK, "demonstrations": DEMOS_MARK}.get(entry.scored_on, ""),
-                f"{entry.success_rate:.3f} ({lo:.3f}-{hi:.3f})",
+                rate_cell(entry.success_rate, entry.success_ci95),
                 f"{entry.mean_return:.2f} ({rlo:.2f} to {rhi:.2f})",
                 *style,
                 _fmt(entry.normalised_success_rate),
