@@ -12,6 +12,7 @@ import torch
 
 from common.errors import UserError
 from common.files import file_digest
+from experts.learners import NETWORKS_DIGEST
 from features.styles import Style
 
 
@@ -105,17 +106,22 @@ class UniformRandom:
 
 
 class SB3Policy:
-    """A saved SB3 model acting deterministically: ``model.predict(obs, deterministic=True)``, leaner.
+    """A saved SB3 or sbx model acting deterministically: ``model.predict(obs, deterministic=True)``,
+    leaner.
 
     ``predict`` walks every module to set eval mode and copies the observation on each call; in a
     rollout that is a tenth of the time. Eval mode is set once here (the MLPs of TD3 and DDPG have no
-    dropout or batch norm, so the mode never changes an action); the arithmetic is predict's own.
+    dropout or batch norm, so the mode never changes an action); the arithmetic is predict's own. An sbx
+    model's jitted actor reads the flattened numpy observation, as in sbx's ``predict``.
     """
 
-    def __init__(self, model) -> None:  # noqa: ANN001  (any SB3 off-policy algorithm)
+    def __init__(self, model) -> None:  # noqa: ANN001  (any SB3 or sbx off-policy algorithm)
+        from experts.learners import is_jax
+
         self.model = model
         self.policy = model.policy
         self.policy.set_training_mode(False)
+        self.jax = is_jax(model)
 
     @classmethod
     def load(cls, path: Path, like: Any = None) -> "SB3Policy":
@@ -125,6 +131,10 @@ class SB3Policy:
         return cls(load_model(path, like))
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        if self.jax:
+            from experts.learners import greedy_actions
+
+            return greedy_actions(self.policy, obs)
         return self._act({key: torch.as_tensor(value) for key, value in obs.items()})
 
     def _act(self, observation: Any) -> np.ndarray:
@@ -260,14 +270,17 @@ PolicySpec = Scripted | Random | Saved | Cloned | Generator | NearestDemo
 
 
 def behaviour_digest(path: Path) -> str | None:
-    """SHA-256 of a saved SB3 model's networks (its ``policy.pth``), None for a missing or damaged file.
+    """SHA-256 of a saved model's networks, None for a missing or damaged file: of SB3's ``policy.pth``,
+    or the digest of its weights an sbx file keeps (:data:`experts.learners.NETWORKS_DIGEST`).
 
     Two models with equal networks act identically; their files still differ, since SB3 stores save times.
     """
     try:
         with zipfile.ZipFile(path) as archive:
-            return hashlib.sha256(archive.read("policy.pth")).hexdigest()
-    except (OSError, KeyError, zipfile.BadZipFile):
+            if "policy.pth" in archive.namelist():
+                return hashlib.sha256(archive.read("policy.pth")).hexdigest()
+            return archive.read(NETWORKS_DIGEST).decode()
+    except (OSError, KeyError, UnicodeDecodeError, zipfile.BadZipFile):
         return None
 
 

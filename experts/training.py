@@ -1,6 +1,8 @@
-"""SB3 off-policy learners with Hindsight Experience Replay: TD3 and DDPG for the expert (true reward)
-and apprentices (w.phi); SAC and TQC (sb3-contrib) beside them for the agents a recovered reward trains."""
+"""Off-policy learners with Hindsight Experience Replay (:mod:`experts.learners`: SB3's TD3, DDPG, SAC,
+TQC, or sbx's JAX ports of them and CrossQ) for the expert (true reward), the apprentices (w.phi) and the
+agents a recovered reward trains: training, warm starts, early stops, saving and loading."""
 
+import hashlib
 import json
 import sys
 import time
@@ -13,8 +15,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from sb3_contrib import TQC
-from stable_baselines3 import DDPG, SAC, TD3, HerReplayBuffer
+from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -22,64 +23,26 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
-from stable_baselines3.td3.policies import MultiInputPolicy
 
-from common.errors import NumericalError, UserError, first_line
+from common.errors import NumericalError, UserError
 from common.files import atomic_path
 from experts.envs import EnvSettings, make_env
 from experts.episodes import Episodes
-
-
-class _PolicyWarmup:
-    """An off-policy algorithm that can act with its own (noisy) policy before ``learning_starts``.
-
-    SB3 uses ``learning_starts`` both to delay updates and to act uniformly at random until then. A
-    warm-started learner must still delay updates (its fresh HER buffer needs a finished episode), but
-    random actions would throw away what it starts from and fill the early-stop window with noise.
-    """
-
-    random_warmup = True
-
-    def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> Any:
-        return super()._sample_action(  # type: ignore[misc]
-            learning_starts if self.random_warmup else 0, action_noise, n_envs
-        )
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "random_warmup"]  # type: ignore[misc]
-
-
-class _Policy(MultiInputPolicy):
-    """TD3's policy without SB3's train/eval switching, which only the flag keeps.
-
-    SB3 switches the mode twice per env step (``predict`` and ``train``), each a walk over every
-    submodule; these networks (linear layers and ReLUs, no dropout or batch norm) compute the same in
-    both modes.
-    """
-
-    def set_training_mode(self, mode: bool) -> None:
-        self.training = mode
-
-
-class _TD3(_PolicyWarmup, TD3):
-    pass
-
-
-class _DDPG(_PolicyWarmup, DDPG):
-    pass
-
-
-class _SAC(_PolicyWarmup, SAC):
-    pass
-
-
-class _TQC(_PolicyWarmup, TQC):
-    pass
-
-
-ALGORITHMS: dict[str, type[OffPolicyAlgorithm]] = {"td3": _TD3, "ddpg": _DDPG, "sac": _SAC, "tqc": _TQC}
-#: Learners that explore by their policy's entropy: no action noise is added to them.
-ENTROPY_ALGORITHMS = ("sac", "tqc")
+from experts.learners import (
+    ENTROPY_ALGORITHMS,
+    NETWORKS_DIGEST,
+    SB3_CLASSES,
+    backend_of_file,
+    copy_networks,
+    is_jax,
+    learner_class,
+    learner_name,
+    network_bytes,
+    policy_class,
+    policy_kwargs,
+    sbx_classes,
+    weights_finite,
+)
 
 
 @dataclass(frozen=True)
@@ -99,6 +62,12 @@ class AgentSettings:
     her_k: int
     noise: str
     noise_sigma: float
+    backend: str = "sb3"
+    train_freq: int = 1  # env steps between updates, and gradient steps in each (one batched call in sbx)
+
+    @property
+    def learner(self) -> str:
+        return learner_name(self.backend, self.algo, self.train_freq)
 
 
 @dataclass(frozen=True)
@@ -205,37 +174,38 @@ def _action_noise(settings: AgentSettings, action_space: Any) -> Any:
 
 
 def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
-    """A fresh TD3, DDPG, SAC or TQC model with a HER replay buffer on ``env`` (a VecEnv).
+    """A fresh learner of ``settings.backend`` and ``settings.algo`` with a HER replay buffer on ``env``
+    (a VecEnv).
 
-    SAC and TQC take the same settings but their exploration noise (their entropy explores) and keep
-    SB3's own policy class and entropy tuning (``ent_coef = "auto"``).
+    SAC, TQC and CrossQ take the same settings but their exploration noise (their entropy explores) and
+    keep their library's own policy class and entropy tuning (``ent_coef = "auto"``).
     """
-    if settings.algo not in ALGORITHMS:
-        raise UserError(f"unknown algorithm {settings.algo!r}; choose one of {', '.join(ALGORITHMS)}")
+    cls = learner_class(settings.backend, settings.algo)
     torch.set_num_threads(1)  # one thread is fastest for these small networks, and deterministic
     entropy = settings.algo in ENTROPY_ALGORITHMS
-    return ALGORITHMS[settings.algo](
-        "MultiInputPolicy" if entropy else _Policy,
+    extra: dict[str, Any] = {} if settings.algo == "crossq" else {"tau": settings.tau}  # no target nets
+    if settings.backend == "sb3":
+        extra["device"] = "cpu"
+    return cls(
+        policy_class(settings.backend, settings.algo),
         env,
         learning_rate=settings.learning_rate,
         buffer_size=settings.buffer_size,
         learning_starts=settings.learning_starts,
         batch_size=settings.batch_size,
-        tau=settings.tau,
         gamma=settings.gamma,
-        train_freq=1,
-        gradient_steps=1,
+        train_freq=settings.train_freq,
+        gradient_steps=settings.train_freq,
         action_noise=None if entropy else _action_noise(settings, env.action_space),
         replay_buffer_class=HerReplayBuffer,
         replay_buffer_kwargs={
             "n_sampled_goal": settings.her_k,
             "goal_selection_strategy": settings.her_strategy,
         },
-        # foreach: Adam's update in a few batched calls instead of one per tensor; the same arithmetic.
-        policy_kwargs={"net_arch": list(settings.net_arch), "optimizer_kwargs": {"foreach": True}},
+        policy_kwargs=policy_kwargs(settings.backend, settings.net_arch),
         seed=seed,
-        device="cpu",
         verbose=0,
+        **extra,
     )
 
 
@@ -245,13 +215,13 @@ def start_from_policy(model: BaseAlgorithm, path: Path) -> None:
     Only the weights travel: learning rate, batch size, tau, noise and the rest stay those ``model`` was
     built with, and its optimiser starts fresh. The model acts with its policy from the first step.
     """
-    saved = load_model(path)
     try:
-        model.policy.load_state_dict(saved.policy.state_dict())
-    except RuntimeError as exc:
+        copy_networks(model, load_model(path))
+    except UserError as exc:
+        if "does not exist" in str(exc) or "cannot be loaded" in str(exc):
+            raise
         raise UserError(
-            f"model file {path} has other networks than [apprentice] asks for ({first_line(exc)}); "
-            "rerun `irl learn --force`"
+            f"model file {path} has {exc} than [apprentice] asks for; rerun `irl learn --force`"
         ) from None
     model.random_warmup = False  # type: ignore[attr-defined]
 
@@ -330,12 +300,13 @@ def train(
     model.learn(total_timesteps=settings.timesteps, progress_bar=progress_bar, callback=CallbackList(stops))
     wall = time.perf_counter() - start
     vec_env.close()
-    if not all(torch.isfinite(p).all() for p in model.policy.parameters()):
+    if not weights_finite(model):
         raise NumericalError(
             f"{settings.algo.upper()} training diverged (non-finite network weights); lower learning_rate"
         )
     return model, {
         "algo": settings.algo,
+        "learner": settings.learner,
         "timesteps": model.num_timesteps,
         "budget_timesteps": settings.timesteps,
         "stopped_early": any(isinstance(stop, _Stopper) and stop.stopped for stop in stops),
@@ -370,7 +341,8 @@ def _prepared_model(
 
 
 def load_model(path: Path, like: Any = None) -> BaseAlgorithm:
-    """Load a saved model of :data:`ALGORITHMS`; a missing or unreadable file is a :class:`UserError`.
+    """Load a saved model of any learner of :mod:`experts.learners`; a missing or unreadable file is a
+    :class:`UserError`.
 
     With ``like`` (an env), the model's observation and action spaces must match that env's.
     """
@@ -397,23 +369,28 @@ def _load_any(path: Path) -> BaseAlgorithm:
             return cls.load(path, device="cpu", custom_objects=no_buffer)
         except Exception as exc:  # noqa: BLE001  (SB3 raises many types for a wrong class or a bad file)
             errors.append(f"{cls.__name__}: {exc}")
-    names = ", ".join(cls.__name__.lstrip("_") for cls in ALGORITHMS.values())
+    names = "an SB3 or sbx learner"
     raise UserError(f"model file {path} cannot be loaded as {names} ({errors[0]}); retrain with --force")
 
 
 def _classes_to_try(path: Path) -> list[type[OffPolicyAlgorithm]]:
-    """Every learner class, the one whose policy module the file names first: SB3 would also load a TQC
-    file as SAC (same actor), which would then fine-tune the wrong critic."""
+    """Every learner class of the backend that wrote the file, the one whose policy module the file names
+    first: SB3 would also load a TQC file as SAC (same actor), which would then fine-tune the wrong critic."""
     try:
         with zipfile.ZipFile(path) as archive:
             module = str(json.loads(archive.read("data"))["policy_class"]["__module__"])
     except (OSError, KeyError, ValueError, zipfile.BadZipFile):
         module = ""
-    named = [cls for name, cls in ALGORITHMS.items() if f".{name}." in module]
-    return named + [cls for cls in ALGORITHMS.values() if cls not in named]
+    classes = sbx_classes() if backend_of_file(module) == "sbx" else SB3_CLASSES
+    named = [cls for name, cls in classes.items() if f".{name}." in module]
+    return named + [cls for cls in classes.values() if cls not in named]
 
 
 def save_model(model: BaseAlgorithm, path: Path) -> None:
-    """Save an SB3 model to ``path`` atomically."""
-    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
-        model.save(handle)
+    """Save an SB3 or sbx model to ``path`` atomically (an sbx file also holds its networks' digest)."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as handle:
+            model.save(handle)
+        if is_jax(model):
+            with zipfile.ZipFile(tmp, "a") as archive:
+                archive.writestr(NETWORKS_DIGEST, hashlib.sha256(network_bytes(model)).hexdigest())

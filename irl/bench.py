@@ -167,12 +167,71 @@ def mixture_episodes(
     return episodes.take(restore)
 
 
-def bench_training(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any]:
-    """The apprentice's TD3 + HER training against its ceiling: env steps/s of training, the gradient step
-    (``model.train``) and HER's ``sample`` alone in ms, and the plain-torch update of the same networks
-    on random batches (:mod:`experts.ceiling`), all in this process."""
-    run = config.run
+#: The baseline learner every other is measured against: SB3 TD3 + HER, one gradient step per env step.
+BASELINE_LEARNER = ("sb3", "td3", 1)
+#: Learners measured beside it (backend, algo, train_freq); the run's own apprentice learner is added.
+BENCH_LEARNERS = [
+    BASELINE_LEARNER,
+    ("sbx", "td3", 1),
+    ("sbx", "td3", 4),
+    ("sbx", "sac", 4),
+    ("sbx", "tqc", 4),
+    ("sbx", "crossq", 1),
+]
+
+
+def _learner_settings(config: Config, backend: str, algo: str, train_freq: int) -> Any:
     settings = agent_settings(config.apprentice, config.features.gamma)
+    return dataclasses.replace(settings, backend=backend, algo=algo, train_freq=train_freq)
+
+
+def _training_steps_per_s(settings: Any, config: Config, steps: int) -> float:
+    """Env steps/s of ``steps`` steps of training, after a warm-up that fills the buffer past
+    ``learning_starts`` and runs (so compiles) the update."""
+    run = config.run
+    env = training_env(EnvSettings(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0))
+    model = build_model(settings, env, seed=0)
+    model.learn(total_timesteps=settings.learning_starts + settings.batch_size)
+    start = time.perf_counter()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    elapsed = time.perf_counter() - start
+    env.close()
+    return steps / elapsed
+
+
+def bench_learners(config: Config, sizes: BenchSizes, log: Log) -> list[dict[str, Any]]:
+    """Training env steps/s of each learner with the apprentice's networks, batch and HER, side by side
+    in this process, each as a ratio to :data:`BASELINE_LEARNER` measured in the same run."""
+    apprentice = config.apprentice
+    own = (apprentice.backend, apprentice.algo, apprentice.train_freq)
+    learners = BENCH_LEARNERS + ([own] if own not in BENCH_LEARNERS else [])
+    rows = []
+    for backend, algo, train_freq in learners:
+        settings = _learner_settings(config, backend, algo, train_freq)
+        steps_per_s = _training_steps_per_s(settings, config, sizes.training_steps)
+        rows.append(
+            {
+                "learner": settings.learner,
+                "env_steps_per_s": steps_per_s,
+                "apprentice": own == (backend, algo, train_freq),
+            }
+        )
+    baseline = rows[0]["env_steps_per_s"]
+    for row in rows:
+        row["of_baseline"] = row["env_steps_per_s"] / baseline
+        log(
+            f"bench learner {row['learner']}: {row['env_steps_per_s']:.0f} env steps/s, "
+            f"{row['of_baseline']:.2f}x"
+        )
+    return rows
+
+
+def bench_training(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any]:
+    """The baseline learner's training (SB3 TD3 + HER) against its ceiling: env steps/s of training, the
+    gradient step (``model.train``) and HER's ``sample`` alone in ms, and the plain-torch update of the
+    same networks on random batches (:mod:`experts.ceiling`), all in this process."""
+    run = config.run
+    settings = _learner_settings(config, *BASELINE_LEARNER)
     env = training_env(EnvSettings(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0))
     model = build_model(settings, env, seed=0)
     assert isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None
@@ -391,6 +450,7 @@ def run_bench(run_dir: Path, quick: bool, out: Path, log: Log) -> dict[str, Any]
             "strategy": strategy_label(config),
             "rollouts": bench_rollouts(config, sizes, log),
             "training": bench_training(config, sizes, log),
+            "learners": bench_learners(config, sizes, log),
             "expert": [bench_expert(config, algo, sizes, log) for algo in ("td3", "ddpg")],
             "irl": bench_irl(config, paths, method, sizes, log),
             "pipeline": bench_pipeline(paths.config, log),
@@ -445,6 +505,19 @@ def _training_rows(t: dict[str, Any]) -> list[Row]:
             f"{t['her_sample_ms']:.2f} HerReplayBuffer.sample",
             f"{t['her_share_of_step']:.2f} of the step",
         ),
+    ]
+
+
+def _learner_rows(learners: list[dict[str, Any]]) -> list[Row]:
+    baseline = learners[0]
+    return [
+        (
+            "training: learner (env steps/s)" + (", the apprentice's" if row["apprentice"] else ""),
+            f"{baseline['env_steps_per_s']:.0f} {baseline['learner']}",
+            f"{row['env_steps_per_s']:.0f} {row['learner']}",
+            f"{row['of_baseline']:.2f}x",
+        )
+        for row in learners[1:]
     ]
 
 
@@ -506,6 +579,7 @@ def format_table(results: dict[str, Any]) -> str:
     rows = [
         *_rollout_rows(results["rollouts"]),
         *_training_rows(results["training"]),
+        *_learner_rows(results["learners"]),
         *_expert_rows(results["expert"]),
         *_irl_rows(results["irl"], results["method"], results["strategy"]),
         *_pipeline_rows(results["pipeline"]),

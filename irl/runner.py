@@ -10,6 +10,7 @@ from irl.config import Config, load_config, section_toml
 from irl.pipeline.freshness import Log, StageStamp, read_record
 from irl.pipeline.job import StageJob
 from irl.pipeline.rundir import RunPaths
+from irl.pipeline.wiring import stage_learner
 from irl.stages import BY_NAME, PIPELINE, STAGES, Stage, stage_files
 
 
@@ -98,13 +99,13 @@ def run_stage(
         jobs = [StageJob(config, paths, force, log, s.inputs, m) for m, s in zip(stale, stamps, strict=True)]
         steps = stage.load_side_by_side()(jobs, processes)
         for stamp, method in zip(stamps, stale, strict=True):
-            stamp.record(env_steps=steps[str(method)])
+            stamp.record(env_steps=steps[str(method)], learner=stage_learner(name, config))
         return
     function = stage.load()
     for method in stale:
         stamp = _stamp(stage, config, paths, method)
         function(StageJob(config, paths, force, log, stamp.inputs, method))
-        stamp.record()
+        stamp.record(learner=stage_learner(name, config))
 
 
 def adopt_stage(name: str, config: Config, paths: RunPaths, source: RunPaths, log: Log) -> bool:

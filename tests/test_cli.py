@@ -33,7 +33,7 @@ def _one_line_error(err):
 @pytest.mark.parametrize(
     ("config", "message"),
     [
-        ("[expert]\nalgo = 'sac'", "expert.algo = 'sac' is invalid"),
+        ("[expert]\nalgo = 'ppo'", "expert.algo = 'ppo' is invalid"),
         ("[run]\nenv_id = 'PandaFly-v9'", "run.env_id = 'PandaFly-v9' is invalid"),
         ("[expert]\ntimesteps = 0", "expert.timesteps = 0 is invalid"),
         ("[expert]\ntimesteps = -100", "expert.timesteps = -100 is invalid"),

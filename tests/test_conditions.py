@@ -13,11 +13,11 @@ from experts.envs import (
     make_env,
     unreachable_corner,
 )
+from experts.learners import SB3_ALGOS, learner_class
 from experts.policies import SB3Policy
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream
 from experts.training import (
-    ALGORITHMS,
     AgentSettings,
     build_model,
     load_model,
@@ -117,12 +117,24 @@ def test_rollouts_of_a_variant_run_in_its_envs():
     np.testing.assert_allclose(episodes.achieved_goal[1, 0], direct["achieved_goal"])
 
 
-@pytest.mark.parametrize("algo", sorted(ALGORITHMS))
-def test_each_learner_builds_relabels_with_the_learned_reward_and_loads(tmp_path, algo, true_reward_calls):
-    """Every learner a transfer may use trains on w . phi only (HER relabels with it, never the env's
-    reward), in a variant env, and comes back from its file acting as it did."""
+# sbx's TQC and CrossQ compile for 10 to 30 s on a fresh machine: the slow tier checks them.
+LEARNERS = [
+    *(("sb3", algo) for algo in SB3_ALGOS),
+    ("sbx", "td3"),
+    ("sbx", "sac"),
+    pytest.param("sbx", "tqc", marks=pytest.mark.slow),
+    pytest.param("sbx", "crossq", marks=pytest.mark.slow),
+]
+
+
+@pytest.mark.parametrize(("backend", "algo"), LEARNERS)
+def test_each_learner_builds_relabels_with_the_learned_reward_and_loads(
+    tmp_path, backend, algo, true_reward_calls
+):
+    """Every learner trains on w . phi only (HER relabels with it, never the env's reward), in a variant
+    env, and comes back from its file acting as it did."""
     phi, w = get_feature_map("reach_rbf"), np.array([-1.0, 0.3, -0.2, 0.5])
-    settings = AgentSettings(algo=algo, **TINY)
+    settings = AgentSettings(algo=algo, **TINY, backend=backend)
     model, metrics = train(
         settings,
         EnvSettings(
@@ -142,7 +154,7 @@ def test_each_learner_builds_relabels_with_the_learned_reward_and_loads(tmp_path
     path = tmp_path / "model.zip"
     save_model(model, path)
     loaded = load_model(path)
-    assert type(loaded) is ALGORITHMS["td3" if algo == "ddpg" else algo]  # DDPG loads as the TD3 it is
+    assert type(loaded) is learner_class(backend, "td3" if algo == "ddpg" else algo)  # DDPG is a TD3
     obs = {
         "observation": np.zeros((2, 13), np.float32),
         "achieved_goal": np.zeros((2, 3), np.float32),

@@ -20,7 +20,16 @@ def test_defaults_round_trip_through_toml(write_config):
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[expert]\nalgo = 'ppo'", "expert.algo = 'ppo' is invalid; expected one of td3, ddpg, scripted"),
+        ("[expert]\nalgo = 'ppo'", "expert.algo = 'ppo' is invalid; expected one of td3, ddpg, sac, tqc"),
+        ("[apprentice]\nbackend = 'jax'", "apprentice.backend = 'jax' is invalid; expected one of sb3, sbx"),
+        ("[apprentice]\ntrain_freq = 0", "apprentice.train_freq = 0 is invalid"),
+        (
+            "[apprentice]\nalgo = 'crossq'",
+            "apprentice.algo = 'crossq' is not a learner of apprentice.backend = 'sb3' (it has td3, ddpg, "
+            "sac, tqc); set apprentice.backend = 'sbx'",
+        ),
+        ("[apprentice]\nbackend = 'sbx'\n[transfer]\nalgo = 'ddpg'", "transfer.algo = 'ddpg' is not a"),
+        ("[expert]\nbackend = 'sbx'\nalgo = 'ddpg'", "expert.algo = 'ddpg' is not a learner of expert."),
         ("[run]\nenv_id = 'CartPole-v1'", "run.env_id = 'CartPole-v1' is invalid"),
         ("[expert]\ntimesteps = 0", "expert.timesteps = 0 is invalid; expected an integer >= 1"),
         ("[demos]\nepisodes = -5", "demos.episodes = -5 is invalid"),

@@ -1,8 +1,8 @@
 """The dependency direction of the design, from numpy up to the command line.
 
-common, features (numpy) <- irl.maths (+ cvxpy, scipy) <- experts (+ SB3, sb3-contrib, torch, the simulator,
-minari, imitation; never irl) <- irl.pipeline, irl.bench, irl.cli <- irl.report (+ matplotlib, nowhere else);
-Ray only in irl.sweep.
+common, features (numpy) <- irl.maths (+ cvxpy, scipy) <- experts (+ SB3, sb3-contrib, torch, sbx and
+JAX, the simulator, minari, imitation; never irl) <- irl.pipeline, irl.bench, irl.cli <- irl.report
+(+ matplotlib, nowhere else); Ray only in irl.sweep.
 """
 
 import ast
@@ -67,6 +67,8 @@ def test_the_simulator_layer_never_imports_irl(path):
         "torch",
         "stable_baselines3",
         "sb3_contrib",  # TQC, a learner for the agents a recovered reward trains
+        "sbx",  # SB3's JAX port, imported inside experts/learners.py's functions
+        "jax",
         "gymnasium",
         "tqdm",
         "minari",

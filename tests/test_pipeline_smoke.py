@@ -102,6 +102,11 @@ def test_report_table_lists_every_policy(smoke_run):
     assert "Reward heat map, max-margin: the recovered reward (mean w)" in html
     assert "data:image/gif" not in html and "Rollout clips" not in html  # [report] videos = 0 there
     assert "stable-baselines3 2.9.2" in markdown and "[irl]" in markdown
+    # The learner of every stage that trains, as its stamp names it.
+    assert "## Learners" in markdown and "- expert: the scripted controller (no training)" in markdown
+    assert "- learn max-margin: sb3 td3 + HER, every step" in markdown
+    stamp = json.loads((smoke_run / "stamps/learn-projection.json").read_text())
+    assert stamp["learner"] == "sb3 td3 + HER, every step"
 
 
 def test_rerun_is_a_no_op_and_an_irl_edit_reruns_only_what_follows(smoke_run, tmp_path, capsys):
@@ -247,6 +252,7 @@ def test_transfer_trains_fresh_agents_on_each_methods_reward_resumes_and_reaches
     assert "| bc | PandaReachJoints-v3 | all | cannot act" in markdown
     assert "| true reward -> fresh agent (yardstick) | PandaReachJoints-v3 | all |" in markdown
     assert "the same learner on the true reward: in PandaReach-v3 " in markdown
+    assert results["learner"] == "sb3 td3 + HER, every step" in markdown
     # [transfer] envs only choose which agents exist: one env fewer retrains none of the rest.
     capsys.readouterr()
     assert main(["transfer", "--run-dir", str(run), "--set", 'transfer.envs=["PandaReach-v3"]']) == 0

@@ -56,9 +56,9 @@ def test_a_local_cluster_that_cannot_start(tmp_path, capsys, monkeypatch):
 
 
 def test_a_config_error_is_reported_once_before_any_task(tmp_path, capsys, write_config):
-    config = write_config("[expert]\nalgo = 'sac'\n")
+    config = write_config("[expert]\nalgo = 'ppo'\n")
     assert main(["sweep", "--config", str(config), "--run-dir", str(tmp_path / "s"), "--seeds", "0-4"]) == 2
-    assert "expert.algo = 'sac' is invalid" in _one_line_error(capsys.readouterr().err)
+    assert "expert.algo = 'ppo' is invalid" in _one_line_error(capsys.readouterr().err)
     assert not (tmp_path / "s" / "seeds").exists()
 
 

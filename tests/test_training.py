@@ -231,3 +231,64 @@ def test_the_projects_policy_and_optimiser_train_exactly_as_sb3s_stock_ones():
     assert ours.actor.optimizer.defaults["foreach"] and not theirs.actor.optimizer.defaults["foreach"]
     for a, b in zip(ours.policy.parameters(), theirs.policy.parameters(), strict=True):
         assert torch.equal(a, b)
+
+
+SBX = {**TINY, "backend": "sbx"}
+
+
+def _sbx_actions(model):
+    obs = {
+        "observation": np.linspace(-0.1, 0.1, 12, dtype=np.float32).reshape(2, 6),
+        "achieved_goal": np.zeros((2, 3), np.float32),
+        "desired_goal": np.full((2, 3), 0.1, np.float32),
+    }
+    return SB3Policy(model)(obs)
+
+
+def test_an_sbx_learner_gives_the_same_numbers_for_the_same_seed_and_others_for_another(tmp_path):
+    from experts.policies import behaviour_digest
+
+    settings = AgentSettings(algo="td3", **{**SBX, "timesteps": 200, "train_freq": 4})
+    runs = [_apprentice(settings, seed=seed) for seed in (0, 0, 1)]
+    for name, (model, _) in zip("abc", runs, strict=True):
+        save_model(model, tmp_path / f"{name}.zip")
+    (a, metrics), (b, _), (c, _) = runs
+    assert metrics["learner"] == "sbx td3 + HER, 4 gradient steps every 4 env steps"
+    assert metrics["timesteps"] == 200 and a._n_updates == 4 * ((200 - 100) // 4)  # batched, as many
+    np.testing.assert_array_equal(_sbx_actions(a), _sbx_actions(b))
+    assert np.abs(_sbx_actions(a) - _sbx_actions(c)).max() > 1e-4
+    digests = [behaviour_digest(tmp_path / f"{name}.zip") for name in "abc"]
+    assert digests[0] == digests[1] != digests[2] and None not in digests
+
+
+def test_an_sbx_warm_start_copies_the_networks_and_refuses_other_shapes_or_backends(tmp_path):
+    first, _ = _apprentice(AgentSettings(algo="td3", **SBX))
+    save_model(first, tmp_path / "first.zip")
+    # learning_starts > timesteps: no update happens, so the networks stay those it started from.
+    settings = AgentSettings(algo="td3", **{**SBX, "timesteps": 50, "learning_starts": 100})
+    warm, _ = _apprentice(settings, seed=1, init_from=tmp_path / "first.zip")
+    np.testing.assert_array_equal(_sbx_actions(warm), _sbx_actions(first))
+    assert not warm.random_warmup
+    wider = AgentSettings(algo="td3", **{**SBX, "timesteps": 50, "learning_starts": 100, "net_arch": (8,)})
+    with pytest.raises(UserError, match=r"has other networks .* than \[apprentice\] asks for"):
+        _apprentice(wider, init_from=tmp_path / "first.zip")
+    torch_settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 50, "learning_starts": 100})
+    with pytest.raises(UserError, match="another backend"):
+        _apprentice(torch_settings, init_from=tmp_path / "first.zip")
+
+
+def test_an_sbx_model_acts_the_same_in_rollout_workers_as_in_this_process(tmp_path):
+    from experts.policies import Saved
+    from experts.rollouts import RolloutRunner
+
+    model, _ = _apprentice(AgentSettings(algo="sac", **SBX))
+    save_model(model, tmp_path / "model.zip")
+    seeds = np.arange(4)
+    with (
+        RolloutRunner("PandaReach-v3", 10, workers=1) as here,
+        RolloutRunner("PandaReach-v3", 10, workers=2) as apart,
+    ):
+        ours, theirs = (runner.run(Saved(tmp_path / "model.zip"), seeds) for runner in (here, apart))
+    np.testing.assert_allclose(ours.action, theirs.action, atol=1e-6)
+    first = {k: getattr(ours, k)[:, 0] for k in ("observation", "achieved_goal", "desired_goal")}
+    np.testing.assert_allclose(ours.action[:, 0], model.predict(first, deterministic=True)[0], atol=1e-6)

@@ -6,7 +6,7 @@ import numpy as np
 from common.errors import UserError
 from features.maps import MAP_STYLE, READABLE_ENVS
 from features.styles import GOAL_HIGH, GOAL_LOW
-from irl.config.sections import Config
+from irl.config.sections import LEARNER_ALGOS, Config
 
 
 def check_across_sections(config: Config, source: str) -> None:
@@ -14,10 +14,29 @@ def check_across_sections(config: Config, source: str) -> None:
     _check_style(config, source)
     _check_goals(config, source)
     _check_fine_tune(config, source)
+    _check_learners(config, source)
     if not config.peers.methods and not config.peers.yardstick:
         raise UserError(
             f"{source}: peers.methods is empty and peers.yardstick false: `irl peers` has nothing to train"
         )
+
+
+def _check_learners(config: Config, source: str) -> None:
+    """Each learner's algorithm exists in its backend: sbx has no DDPG for dict observations, SB3 no
+    CrossQ. The transfer agents use [apprentice] backend with [transfer] algo."""
+    pairs = [
+        ("apprentice.algo", config.apprentice.algo, "apprentice.backend", config.apprentice.backend),
+        ("transfer.algo", config.transfer.algo, "apprentice.backend", config.apprentice.backend),
+    ]
+    if config.expert.algo != "scripted":
+        pairs.append(("expert.algo", config.expert.algo, "expert.backend", config.expert.backend))
+    for algo_key, algo, backend_key, backend in pairs:
+        if algo not in LEARNER_ALGOS[backend]:
+            other = next(b for b, algos in LEARNER_ALGOS.items() if algo in algos)
+            raise UserError(
+                f"{source}: {algo_key} = {algo!r} is not a learner of {backend_key} = {backend!r} (it has "
+                f"{', '.join(LEARNER_ALGOS[backend])}); set {backend_key} = {other!r} or another algo"
+            )
 
 
 def _check_fine_tune(config: Config, source: str) -> None:

@@ -13,11 +13,13 @@ from irl.config.fields import choice, non_negative, open_unit, positive, positiv
 from irl.maths.methods import METHODS
 
 SUPPORTED_ENVS = ("PandaReach-v3", "PandaReachDense-v3")
-RL_ALGOS = ("td3", "ddpg")
+# experts.learners' registry, each with HER: which algorithms each backend (library) has.
+LEARNER_ALGOS = {"sb3": ("td3", "ddpg", "sac", "tqc"), "sbx": ("td3", "sac", "tqc", "crossq")}
+RL_ALGOS = ("td3", "ddpg", "sac", "tqc", "crossq")
 HER_STRATEGIES = ("future", "final", "episode")
 NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
 TRANSFER_REWARDS = ("mean", "largest-lambda", "last")
-TRANSFER_ALGOS = ("td3", "ddpg", "sac", "tqc")  # experts.training.ALGORITHMS, each with HER
+TRANSFER_ALGOS = RL_ALGOS
 JOINT_CONTROL_ENVS = ("PandaReachJoints-v3", "PandaReachJointsDense-v3")
 EVALUATED_APPRENTICES = ("mixtures", "all")
 PEER_METHODS = ("gail", "airl")  # the adversarial learners of experts.adversarial
@@ -46,9 +48,19 @@ class ComputeConfig:
 
 @dataclass
 class AgentConfig:
-    """Hyperparameters of an SB3 off-policy learner with HER (shared by expert and apprentice)."""
+    """Hyperparameters of an off-policy learner with HER (shared by expert and apprentice)."""
 
-    algo: str = choice("td3", RL_ALGOS, "SB3 algorithm")
+    algo: str = choice(
+        "td3", RL_ALGOS, "algorithm (sac, tqc, crossq: no action noise; their entropy explores)"
+    )
+    backend: str = choice(
+        "sb3",
+        tuple(LEARNER_ALGOS),
+        "library: sb3 (Stable-Baselines3, torch) or sbx (its JAX port; no ddpg, adds crossq)",
+    )
+    train_freq: int = positive_int(
+        1, "env steps between updates, and gradient steps in each (sbx runs them in one batched call)"
+    )
     timesteps: int = positive_int(5000, "env steps of training")
     learning_rate: float = positive(1e-3, "Adam learning rate")
     batch_size: int = positive_int(256, "minibatch size")
@@ -68,7 +80,7 @@ class AgentConfig:
 class ExpertConfig(AgentConfig):
     """[expert]: the demonstrator. ``algo = "scripted"`` is a proportional controller, no training."""
 
-    algo: str = choice("td3", (*RL_ALGOS, "scripted"), "SB3 algorithm, or the scripted controller")
+    algo: str = choice("td3", (*RL_ALGOS, "scripted"), "algorithm, or the scripted controller")
     timesteps: int = positive_int(5000, "env steps of training")
     gamma: float = open_unit(0.95, "the expert's own discount for its true-reward training")
     eval_episodes: int = positive_int(200, "deterministic evaluation episodes")

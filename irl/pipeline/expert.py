@@ -20,7 +20,7 @@ from irl.maths.stats import summarise_true_task
 from irl.maths.style import summarise_style
 from irl.pipeline.job import StageJob
 from irl.pipeline.schemas import ExpertMetrics
-from irl.pipeline.wiring import agent_settings, env_settings, rollout_runner, true_reward
+from irl.pipeline.wiring import agent_settings, env_settings, rollout_runner, stage_learner, true_reward
 
 
 def periodic_check(config: Config, runner: RolloutRunner, scratch: Path) -> PeriodicCheck | None:
@@ -71,7 +71,8 @@ def run_expert(job: StageJob) -> None:
             paths.expert_model.unlink(missing_ok=True)
         else:
             on = "the task reward" if not style.active else f"task reward + {style.name} style cost"
-            log(f"expert: training {cfg.algo.upper()} + HER on {on}, at most {cfg.timesteps} env steps")
+            learner = stage_learner("expert", config)
+            log(f"expert: training {learner} on {on}, at most {cfg.timesteps} env steps")
             model, train_metrics = train_expert(config, runner, Path(tmp) / "check.zip")
             save_model(model, paths.expert_model)
             policy = Saved(paths.expert_model)

@@ -94,14 +94,17 @@ class StageStamp:
     def say_up_to_date(self, log: Log) -> None:
         log(f"{self.stage}: up to date ({self.files.outputs[0]}); use --force to rerun")
 
-    def record(self, env_steps: int | None = None) -> None:
+    def record(self, env_steps: int | None = None, learner: str | None = None) -> None:
         """Mark the stage finished from the inputs seen at the start and the outputs now on disk, with
-        the seconds and env steps it took since the stamp was made (``irl bench`` reads them); work done
-        in other processes gives its own count of ``env_steps``."""
+        the seconds and env steps it took since the stamp was made (``irl bench`` reads them) and the
+        learner that trained its agents, if any; work done in other processes gives its own count of
+        ``env_steps``."""
         outputs = digests(self.files.outputs, self.paths.root)
         cost = {
             "wall_s": round(time.perf_counter() - self._started, 3),
             "env_steps": (steps_taken() - self._steps_before) if env_steps is None else env_steps,
         }
         record = {"layout": ARTIFACT_LAYOUT, "inputs": self.inputs, "outputs": outputs, "cost": cost}
+        if learner is not None:
+            record["learner"] = learner
         write_json(self.paths.stamp(self.stage), record)

@@ -150,6 +150,7 @@ class Scores:
     from_apprentices: list[int] | None = None
     given: str = ""
     algo: str = ""
+    learner: str = ""  # e.g. "sbx td3 + HER, every step" ("": trained before learners were named)
     timesteps: int | None = None
     budget_timesteps: int | None = None
     stopped_early: bool | None = None
@@ -206,6 +207,7 @@ class TransferResults:
     reward: str
     agents: tuple[Scores, ...]
     algo: str = "td3"  # [transfer] algo (records written before it existed were TD3's)
+    learner: str = ""  # the learner of every agent (e.g. "sbx td3 + HER, every step"); "": not recorded
     joint_angles: bool = False
     start_box: list[list[float]] = field(default_factory=list)
     fine_tune: bool = False

@@ -10,8 +10,8 @@ from irl.pipeline.wiring import agent_settings, env_settings
 
 
 def run_task_only(job: StageJob) -> None:
-    """Train TD3/DDPG + HER with the [apprentice] settings (its from-scratch budget, no early stop) on
-    the env's own reward, on the run's goals. Without a style the expert is that agent: the stage only
+    """Train the [apprentice] learner with HER (its from-scratch budget, no early stop) on the env's own
+    reward, on the run's goals. Without a style the expert is that agent: the stage only
     records so in ``task_only/metrics.json``."""
     config, paths, log = job.config, job.paths, job.log
     if not config.run_style.active:
@@ -24,7 +24,7 @@ def run_task_only(job: StageJob) -> None:
     from experts.training import save_model, train  # the simulator, only where there is training to do
 
     run, settings = config.run, agent_settings(config.apprentice, config.features.gamma)
-    log(f"task-only: training {settings.algo.upper()} + HER on the task reward ({settings.timesteps} steps)")
+    log(f"task-only: training {settings.learner} on the task reward ({settings.timesteps} steps)")
     start = time.perf_counter()
     model, metrics = train(settings, env_settings(config, Stream.TASK_ONLY_TRAIN, run.seed))
     save_model(model, paths.task_only_model)

@@ -72,12 +72,15 @@ from irl.pipeline.wiring import (
     env_variant,
     feature_map_of,
     rollout_runner,
+    stage_learner,
     true_weights,
 )
 
 #: [transfer] keys added after the first agents were kept, with the values those agents were made with:
 #: a key at that value is left out of the agent's digest, so those agents stay reusable.
 _LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": []}
+#: The same for [apprentice] keys: the learner's library and update rhythm.
+_LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1}
 
 
 @dataclass(frozen=True)
@@ -104,13 +107,17 @@ def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | Non
         "start_box": config.transfer.start_box,
     }
     learner |= {k: v for k, v in later.items() if v != _LATER_KEYS[k]}
+    apprentice = {
+        k: v for k, v in sections["apprentice"].items() if _LATER_APPRENTICE_KEYS.get(k, not v) != v
+    }
     record = {
         "method": agent.method,
         "env_id": env_id,
         # [transfer] envs and reward only choose which agents there are
         "w": "task reward" if agent.w is None else np.round(agent.w, 9).tolist(),
         "config": {
-            **{k: sections[k] for k in ("run", "style", "features", "apprentice")},
+            **{k: sections[k] for k in ("run", "style", "features")},
+            "apprentice": apprentice,
             "transfer": learner,
         },
         "style": config.expert.style,
@@ -151,7 +158,7 @@ def _train_and_score(
     seed = transfer_seed(cfg.seed, agent.name, env_id)
     on = "the task reward" if reward is None else f"w = {np.round(reward.w, 3).tolist()}"
     start_from = "from scratch" if source is None else "from the task-only agent"
-    log(f"transfer: {agent.name} in {env_id}: {cfg.algo.upper()} {start_from} on {on}")
+    log(f"transfer: {agent.name} in {env_id}: {settings.learner} {start_from} on {on}")
     start = time.perf_counter()
     model, metrics = train(
         settings,
@@ -207,7 +214,8 @@ def check_fine_tune_source(config: Config) -> None:
     """A [transfer] fine_tune_from that is missing, not an agent of [transfer] algo, or made for another
     observation, action space or network than the one env's is a user error, before any training."""
     from experts.envs import make_env
-    from experts.training import ALGORITHMS, load_model
+    from experts.learners import backend_and_algo
+    from experts.training import load_model
 
     cfg = config.transfer
     if not cfg.fine_tune_from:
@@ -225,11 +233,16 @@ def check_fine_tune_source(config: Config) -> None:
     if wrong:
         space = wrong[0].replace("_", " ")
         raise UserError(f"{named} has another {space} than {env_id}'s; give an agent made for {env_id}")
-    algo = next(name for name, cls in ALGORITHMS.items() if type(model) is cls)
+    backend, algo = backend_and_algo(model)
     if algo != cfg.algo:
         raise UserError(
             f"{named} is a {algo.upper()} agent and transfer.algo = {cfg.algo!r}; "
             f"set transfer.algo = {algo!r}"
+        )
+    if backend != config.apprentice.backend:
+        raise UserError(
+            f"{named} was trained by {backend} and apprentice.backend = {config.apprentice.backend!r}; "
+            f"set apprentice.backend = {backend!r}"
         )
     layers = list(model.policy_kwargs.get("net_arch", []))
     if layers != list(config.apprentice.net_arch):
@@ -321,6 +334,7 @@ def run_transfer(job: StageJob) -> None:
         reward=cfg.reward,
         agents=tuple(agents),
         algo=cfg.algo,
+        learner=stage_learner("transfer", config) or "",
         joint_angles=cfg.joint_angles,
         start_box=cfg.start_box,
         fine_tune=cfg.fine_tune,

@@ -32,6 +32,28 @@ def agent_settings(section: AgentConfig, gamma: float) -> "AgentSettings":
     return AgentSettings(**values, gamma=gamma, net_arch=tuple(section.net_arch))
 
 
+#: The stages that train RL agents, and which section's learner trains them.
+LEARNER_SECTIONS = {
+    "expert": "expert",
+    "task-only": "apprentice",
+    "learn": "apprentice",
+    "transfer": "apprentice",
+}
+
+
+def stage_learner(stage: str, config: Config) -> str | None:
+    """The learner that trains the agents of ``stage`` (e.g. ``sbx td3 + HER, every step``), None for a
+    stage that trains no RL agent or a scripted expert. Transfer agents take [transfer] algo."""
+    section_name = LEARNER_SECTIONS.get(stage)
+    if section_name is None or (stage == "expert" and config.expert.algo == "scripted"):
+        return None
+    from experts.learners import learner_name
+
+    section: AgentConfig = getattr(config, section_name)
+    algo = config.transfer.algo if stage == "transfer" else section.algo
+    return learner_name(section.backend, algo, section.train_freq)
+
+
 def feature_map_of(config: Config) -> FeatureMap:
     """phi of the run: [features] map with the [style] geometry."""
     return get_feature_map(config.features.map, config.style.geometry())

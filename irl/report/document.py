@@ -211,9 +211,10 @@ def summary_lines(histories: dict[str, HistoryRecord]) -> list[str]:
 #: What the "Baselines and transfer" section says before its table.
 BASELINES_NOTE = (
     "Behaviour cloning (BC) copies the demonstrations' actions; each IRL method's reward (by default the "
-    "mean of the unit w's its apprentices were trained on, see [transfer] reward) trains a fresh TD3 + HER "
-    "agent from scratch in each env of [transfer] envs (`make transfer`), and the true reward trains one "
-    "more the same way: the yardstick, where a failure is the learner's, not a recovered reward's. GAIL "
+    "mean of the unit w's its apprentices were trained on, see [transfer] reward) trains a fresh agent "
+    "([transfer] algo with [apprentice]'s learner, see Learners) from scratch in each env of [transfer] "
+    "envs (`make transfer`), and the true reward trains one more the same way: the yardstick, where a "
+    "failure is the learner's, not a recovered reward's. GAIL "
     "and AIRL (imitation 1.0.1, PPO generator by default; `make peers`) learn from the same "
     "demonstrations, a row per [peers] budget, their cost the generator's env steps and seconds. Rates "
     "with Wilson 95% intervals; under a [demos] goal_region, goals inside it (seen in the demonstrations) "
@@ -264,6 +265,19 @@ def _rl_step_html(rl_step) -> str:  # noqa: ANN001
     return f"{lead}<p>{html.escape(SHORTFALL_NOTE)}</p>{html_table(rows, SHORTFALL_COLUMNS)}"
 
 
+LEARNERS_NOTE = (
+    "The learner that trained each stage's agents, as its stamp records it: runs are comparable where "
+    "these agree."
+)
+
+
+def _learners_html(learners: list[str]) -> str:
+    if not learners:
+        return ""
+    items = "".join(f"<li>{html.escape(line)}</li>" for line in learners)
+    return f"<h2>Learners</h2><p>{html.escape(LEARNERS_NOTE)}</p><ul>{items}</ul>"
+
+
 @dataclass(frozen=True)
 class ReportContent:
     """What the report's Markdown and HTML both show: the main table's rows, the IRL summary lines, the
@@ -280,6 +294,7 @@ class ReportContent:
     baselines: Any = None
     clips: dict[str, str] = field(default_factory=dict)
     rl_step: Any = None
+    learners: list[str] = field(default_factory=list)
 
 
 def markdown_document(content: ReportContent) -> str:
@@ -294,6 +309,7 @@ def markdown_document(content: ReportContent) -> str:
         BOUNDS_NOTE,
         *[f"- {line}" for line in c.summary],
         *_rl_step_markdown(c.rl_step),
+        *(["## Learners", LEARNERS_NOTE, *[f"- {line}" for line in c.learners]] if c.learners else []),
         "## Figures",
         *[f"### {title}\n\n![{title}]({name})" for name, title in c.figures.items()],
         *(["## Rollout clips", CLIPS_NOTE] if c.clips else []),
@@ -330,6 +346,7 @@ def html_document(content: ReportContent, out: Path) -> str:
 {_baselines_html(c.baselines)}
 <h2>IRL runs</h2><p>{esc(BOUNDS_NOTE)}</p><ul>{"".join(f"<li>{esc(s)}</li>" for s in c.summary)}</ul>
 {_rl_step_html(c.rl_step)}
+{_learners_html(c.learners)}
 <h2>Figures</h2>{images}
 {films}
 <h2>Configuration</h2><pre>{esc(c.config_text)}</pre>

@@ -6,9 +6,12 @@ import numpy as np
 
 from common.files import write_text
 from features.maps import REACH_THRESHOLD
+from irl.config import Config
+from irl.pipeline.freshness import read_record
 from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import load_evaluation, load_peer_results, load_transfer_results
+from irl.pipeline.rundir import RunPaths
 from irl.pipeline.schemas import EvaluationRecord, HistoryRecord
 from irl.pipeline.wiring import feature_map_of, true_weights
 from irl.report.baselines import baseline_columns, baseline_finding, baseline_rows
@@ -68,6 +71,7 @@ def run_report(job: StageJob) -> None:
         baselines,
         clips,
         rl_step,
+        learner_lines(config, paths),
     )
     write_text(out / "report.md", markdown_document(content))
     write_text(out / "index.html", html_document(content, out))
@@ -75,6 +79,25 @@ def run_report(job: StageJob) -> None:
         if stale.name not in figures and stale.name not in clips:  # from an earlier report of other settings
             stale.unlink()
     log(f"report: {out / 'index.html'}")
+
+
+def learner_lines(config: Config, paths: RunPaths) -> list[str]:
+    """One line per stage that trains RL agents and has run: the learner its stamp names."""
+    names = ["expert", "task-only", *(f"learn {m}" for m in config.irl.methods), "transfer"]
+    lines = []
+    for name in names:
+        record = read_record(paths.stamp(name))
+        if record is None:
+            continue
+        if name == "expert" and config.expert.algo == "scripted":
+            lines.append("expert: the scripted controller (no training)")
+        elif name == "task-only" and not config.run_style.active:
+            continue  # the expert is the task-only agent
+        else:
+            lines.append(
+                f"{name}: {record.get('learner', 'not recorded (stamped before learners were named)')}"
+            )
+    return lines
 
 
 def draw_figures(

@@ -1,0 +1,235 @@
+"""The learner classes: SB3's torch algorithms and sbx's JAX ports of them, behind one registry.
+
+sbx (SB3's own JAX port) keeps SB3's ``learn`` loop, ``HerReplayBuffer`` and file format, and runs the
+update as one jitted function; with ``train_freq`` > 1 it samples and runs that many gradient steps in
+one call. Its models keep their networks as flax train states, not torch modules, so the few places
+that touch weights (a warm start, the finite check, the behaviour digest, the greedy action) ask here.
+JAX is imported only when an sbx learner is built or loaded.
+"""
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from sb3_contrib import TQC
+from stable_baselines3 import DDPG, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.td3.policies import MultiInputPolicy
+
+from common.errors import UserError, first_line
+
+BACKENDS = ("sb3", "sbx")
+SB3_ALGOS = ("td3", "ddpg", "sac", "tqc")
+SBX_ALGOS = ("td3", "sac", "tqc", "crossq")  # sbx 0.28 reads dict observations in these
+#: In an sbx model's file: the SHA-256 of its networks' weights. SB3 keeps them in ``policy.pth``, whose
+#: digest is the behaviour digest; sbx pickles the whole policy, whose bytes differ between equal networks.
+NETWORKS_DIGEST = "networks.sha256"
+#: Learners that explore by their policy's entropy: no action noise is added to them.
+ENTROPY_ALGORITHMS = ("sac", "tqc", "crossq")
+
+
+class _PolicyWarmup:
+    """An off-policy algorithm that can act with its own (noisy) policy before ``learning_starts``.
+
+    SB3 uses ``learning_starts`` both to delay updates and to act uniformly at random until then. A
+    warm-started learner must still delay updates (its fresh HER buffer needs a finished episode), but
+    random actions would throw away what it starts from and fill the early-stop window with noise.
+    """
+
+    random_warmup = True
+
+    def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> Any:
+        return super()._sample_action(  # type: ignore[misc]
+            learning_starts if self.random_warmup else 0, action_noise, n_envs
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "random_warmup"]  # type: ignore[misc]
+
+
+class _Policy(MultiInputPolicy):
+    """TD3's policy without SB3's train/eval switching, which only the flag keeps.
+
+    SB3 switches the mode twice per env step (``predict`` and ``train``), each a walk over every
+    submodule; these networks (linear layers and ReLUs, no dropout or batch norm) compute the same in
+    both modes.
+    """
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.training = mode
+
+
+class _TD3(_PolicyWarmup, TD3):
+    pass
+
+
+class _DDPG(_PolicyWarmup, DDPG):
+    pass
+
+
+class _SAC(_PolicyWarmup, SAC):
+    pass
+
+
+class _TQC(_PolicyWarmup, TQC):
+    pass
+
+
+SB3_CLASSES: dict[str, type[OffPolicyAlgorithm]] = {"td3": _TD3, "ddpg": _DDPG, "sac": _SAC, "tqc": _TQC}
+
+
+def _use_one_xla_thread() -> None:
+    """One thread for XLA, as for torch: fastest for these small networks on a shared machine, and the
+    same arithmetic on every machine. Must run before JAX starts its CPU backend."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "intra_op_parallelism_threads" not in flags:
+        one = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+        os.environ["XLA_FLAGS"] = f"{flags} {one}".strip()
+
+
+def _keep_compiled_updates(jax: Any) -> None:
+    """JAX's persistent compilation cache: each new sbx model jits its update again (its apply functions
+    are new objects), and each worker process would compile anew; the cache serves the same executable
+    for the same program, so a second model of the same shapes costs a trace, not a compile. The cache
+    changes no number. ``IRL_JAX_CACHE`` moves it; JAX's own ``JAX_COMPILATION_CACHE_DIR`` wins."""
+    if jax.config.jax_compilation_cache_dir is None:
+        default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "apprentice-irl" / "jax"
+        jax.config.update("jax_compilation_cache_dir", os.environ.get("IRL_JAX_CACHE", str(default)))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def sbx_classes() -> dict[str, type[OffPolicyAlgorithm]]:
+    """sbx's learners with the project's warm-up rule, built on first use (importing JAX takes seconds)."""
+    global _SBX_CLASSES
+    if _SBX_CLASSES is None:
+        _use_one_xla_thread()
+        import jax
+        import sbx
+
+        _keep_compiled_updates(jax)
+
+        _SBX_CLASSES = {
+            name: type(f"_Sbx{cls.__name__}", (_PolicyWarmup, cls), {"__module__": __name__})
+            for name, cls in {
+                "td3": sbx.TD3,
+                "sac": sbx.SAC,
+                "tqc": sbx.TQC,
+                "crossq": sbx.CrossQ,
+            }.items()
+        }
+        globals().update({cls.__name__: cls for cls in _SBX_CLASSES.values()})  # so pickles find them
+    return _SBX_CLASSES
+
+
+_SBX_CLASSES: dict[str, type[OffPolicyAlgorithm]] | None = None
+
+
+def learner_class(backend: str, algo: str) -> type[OffPolicyAlgorithm]:
+    """The class of ``algo`` in ``backend``; an unknown pair is a :class:`UserError`."""
+    algos = {"sb3": SB3_ALGOS, "sbx": SBX_ALGOS}.get(backend)
+    if algos is None:
+        raise UserError(f"unknown learner backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if algo not in algos:
+        raise UserError(f"backend {backend} has no algorithm {algo!r}; choose one of {', '.join(algos)}")
+    return SB3_CLASSES[algo] if backend == "sb3" else sbx_classes()[algo]
+
+
+def learner_name(backend: str, algo: str, train_freq: int) -> str:
+    """How reports and stamps name a learner, e.g. ``sbx tqc + HER, 4 steps per update``."""
+    every = "every step" if train_freq == 1 else f"{train_freq} gradient steps every {train_freq} env steps"
+    return f"{backend} {algo} + HER, {every}"
+
+
+def backend_and_algo(model: BaseAlgorithm) -> tuple[str, str]:
+    """The registry's (backend, algo) of a built or loaded model."""
+    if not is_jax(model):
+        return "sb3", next(name for name, cls in SB3_CLASSES.items() if type(model) is cls)
+    return "sbx", next(name for name, cls in sbx_classes().items() if type(model) is cls)
+
+
+def is_jax(model: BaseAlgorithm) -> bool:
+    return type(model).__module__ == __name__ and type(model).__name__.startswith("_Sbx")
+
+
+def backend_of_file(module: str) -> str:
+    """The backend that wrote a saved model, from its policy class's module."""
+    return "sbx" if module.startswith("sbx.") else "sb3"
+
+
+def policy_kwargs(backend: str, net_arch: tuple[int, ...]) -> dict[str, Any]:
+    if backend == "sbx":
+        return {"net_arch": list(net_arch)}
+    # foreach: Adam's update in a few batched calls instead of one per tensor; the same arithmetic.
+    return {"net_arch": list(net_arch), "optimizer_kwargs": {"foreach": True}}
+
+
+def policy_class(backend: str, algo: str) -> Any:
+    return _Policy if backend == "sb3" and algo in ("td3", "ddpg") else "MultiInputPolicy"
+
+
+def _train_states(model: BaseAlgorithm) -> Iterator[tuple[str, Any]]:
+    """An sbx policy's flax train states by name: ``actor_state`` and ``qf_state`` (TQC: ``qf1_state``,
+    ``qf2_state``)."""
+    for name, value in sorted(vars(model.policy).items()):
+        if name.endswith("_state") and hasattr(value, "params") and hasattr(value, "apply_fn"):
+            yield name, value
+
+
+def copy_networks(model: BaseAlgorithm, saved: BaseAlgorithm) -> None:
+    """Put ``saved``'s actor and critics (and their targets) into ``model``; ``model``'s optimisers stay
+    fresh. Networks of other shapes are a :class:`UserError` naming the difference."""
+    if is_jax(model) != is_jax(saved):
+        raise UserError("the saved model was trained by another backend than [apprentice] backend asks for")
+    if not is_jax(model):
+        try:
+            model.policy.load_state_dict(saved.policy.state_dict())
+        except RuntimeError as exc:
+            raise UserError(f"other networks ({first_line(exc)})") from None
+        return
+    import jax
+
+    for name, state in _train_states(model):
+        source = getattr(saved.policy, name)
+        # The weights, their targets and CrossQ's batch-norm statistics: what acting and bootstrapping read.
+        fields = {
+            key: getattr(source, key)
+            for key in ("params", "target_params", "batch_stats")
+            if hasattr(state, key)
+        }
+        for key, value in fields.items():
+            mine, theirs = getattr(state, key), value
+            shapes = jax.tree_util.tree_map(np.shape, mine), jax.tree_util.tree_map(np.shape, theirs)
+            if shapes[0] != shapes[1]:
+                raise UserError(f"other networks ({name}.{key}: {shapes[1]} where {shapes[0]} is built)")
+        setattr(model.policy, name, state.replace(**fields))
+
+
+def weights_finite(model: BaseAlgorithm) -> bool:
+    if not is_jax(model):
+        return all(bool(torch.isfinite(p).all()) for p in model.policy.parameters())
+    import jax
+
+    leaves = jax.tree_util.tree_leaves([state.params for _, state in _train_states(model)])
+    return all(bool(np.isfinite(np.asarray(leaf)).all()) for leaf in leaves)
+
+
+def network_bytes(model: BaseAlgorithm) -> bytes:
+    """The actor's and critics' weights as bytes: equal networks, equal bytes."""
+    if not is_jax(model):
+        return b"".join(t.detach().numpy().tobytes() for t in model.policy.state_dict().values())
+    import jax
+
+    leaves = jax.tree_util.tree_leaves([state.params for _, state in _train_states(model)])
+    return b"".join(np.asarray(leaf).tobytes() for leaf in leaves)
+
+
+def greedy_actions(policy: Any, obs: dict[str, np.ndarray]) -> np.ndarray:
+    """The deterministic action of an sbx policy for a batch of dict observations, in its action box."""
+    flat, _ = policy.prepare_obs(obs)
+    actions = np.asarray(policy._predict(flat, deterministic=True), dtype=np.float32)
+    return policy.unscale_action(np.clip(actions, -1.0, 1.0))
