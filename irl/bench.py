@@ -3,8 +3,9 @@
 1. Feature-expectation rollouts: the raw env with random actions in one process per core (the ceiling),
    a plain one-env loop and the project's estimator (lockstep envs with batched inference, spread over
    worker processes), each as a fraction of the ceiling.
-2. Training: TD3 + HER env steps per second, the gradient step and HER's sampling in ms, against the
-   plain-torch update of the same networks (the training ceiling).
+2. Training: SB3 TD3 + HER env steps per second, the gradient step and HER's sampling in ms, against the
+   plain-torch update of the same networks (the training ceiling); then every learner's training env
+   steps per second (SB3 or sbx, each algorithm, train_freq) as a ratio to SB3 TD3's, in this process.
 3. Expert training: env steps and training seconds until deterministic success first reaches 0.95.
 4. The IRL loop: apprentice env steps and seconds until the mixture meets the quality bar, training every
    apprentice from scratch for its full budget against the run's own strategy (reused random episodes,
@@ -174,6 +175,7 @@ BENCH_LEARNERS = [
     BASELINE_LEARNER,
     ("sbx", "td3", 1),
     ("sbx", "td3", 4),
+    ("sbx", "td3", 8),
     ("sbx", "sac", 4),
     ("sbx", "tqc", 4),
     ("sbx", "crossq", 1),

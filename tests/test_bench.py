@@ -23,6 +23,10 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     training = results["training"]
     assert training["gradient_step_ms"] > 0 and training["plain_torch_step_ms"] > 0
     assert 0 < training["her_share_of_step"] < 1 and training["step_of_ceiling"] > 0
+    learners = results["learners"]
+    assert learners[0]["learner"] == "sb3 td3 + HER, every step" and learners[0]["of_baseline"] == 1.0
+    assert "sbx td3 + HER, 4 gradient steps every 4 env steps" in {row["learner"] for row in learners}
+    assert all(row["env_steps_per_s"] > 0 for row in learners)
     assert [e["algo"] for e in results["expert"]] == ["td3", "ddpg"]
     assert all(e["curve"] for e in results["expert"])
     assert {"from_scratch", "project"} <= set(results["irl"])
@@ -32,6 +36,7 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
         table.startswith("measure")
         and "rollouts (env steps/s)" in table
         and "training: one gradient step (ms)" in table
+        and "training: learner (env steps/s)" in table
         and "warm start + early stop" in table
         and "pipeline: evaluate" in table
     )

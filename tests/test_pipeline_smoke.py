@@ -576,3 +576,21 @@ def test_an_apprentice_outside_its_mixture_is_scored_on_its_mu_episodes_unless_a
     }
     with np.load(run / "evaluation_paths.npz") as drawn:  # 16 evaluation episodes, not its 8 mu episodes
         assert drawn[f"max-margin/apprentice_{other}/achieved_goal"].shape[0] == 16
+
+
+@pytest.mark.slow
+def test_sbx_apprentices_run_the_loop_and_their_learner_reaches_stamps_metrics_and_report(
+    smoke_run, tmp_path
+):
+    """The same run with sbx TD3 apprentices (batched updates): learn and evaluate rerun, and every place
+    that names a learner names this one."""
+    run = own_copy(smoke_run, tmp_path)
+    learner = ["--set", "apprentice.backend=sbx", "--set", "apprentice.train_freq=4"]
+    assert main(["pipeline", "--run-dir", str(run), *learner]) == 0
+    name = "sbx td3 + HER, 4 gradient steps every 4 env steps"
+    assert json.loads((run / "stamps/learn-max-margin.json").read_text())["learner"] == name
+    history = json.loads((run / "irl/max-margin/history.json").read_text())
+    assert {it["metrics"]["learner"] for it in history["iterations"][1:]} == {name}
+    assert f"- learn projection: {name}" in (run / "report/report.md").read_text()
+    evaluation = json.loads((run / "evaluation.json").read_text())
+    assert 0.0 <= evaluation["policies"]["max-margin/mixture"]["success_rate"] <= 1.0

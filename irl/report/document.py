@@ -309,7 +309,11 @@ def markdown_document(content: ReportContent) -> str:
         BOUNDS_NOTE,
         *[f"- {line}" for line in c.summary],
         *_rl_step_markdown(c.rl_step),
-        *(["## Learners", LEARNERS_NOTE, *[f"- {line}" for line in c.learners]] if c.learners else []),
+        *(
+            ["## Learners", LEARNERS_NOTE, "\n".join(f"- {line}" for line in c.learners)]
+            if c.learners
+            else []
+        ),
         "## Figures",
         *[f"### {title}\n\n![{title}]({name})" for name, title in c.figures.items()],
         *(["## Rollout clips", CLIPS_NOTE] if c.clips else []),
