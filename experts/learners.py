@@ -83,8 +83,8 @@ SB3_CLASSES: dict[str, type[OffPolicyAlgorithm]] = {"td3": _TD3, "ddpg": _DDPG, 
 
 
 def _use_one_xla_thread() -> None:
-    """One thread for XLA, as for torch: fastest for these small networks on a shared machine, and the
-    same arithmetic on every machine. Must run before JAX starts its CPU backend."""
+    """One thread for XLA, as for torch: as fast for these small networks (two threads measured no
+    faster) and no contention with the rollout workers. Must run before JAX starts its CPU backend."""
     flags = os.environ.get("XLA_FLAGS", "")
     if "intra_op_parallelism_threads" not in flags:
         one = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
@@ -140,7 +140,7 @@ def learner_class(backend: str, algo: str) -> type[OffPolicyAlgorithm]:
 
 
 def learner_name(backend: str, algo: str, train_freq: int) -> str:
-    """How reports and stamps name a learner, e.g. ``sbx tqc + HER, 4 steps per update``."""
+    """How reports and stamps name a learner, e.g. ``sbx tqc + HER, 4 gradient steps every 4 env steps``."""
     every = "every step" if train_freq == 1 else f"{train_freq} gradient steps every {train_freq} env steps"
     return f"{backend} {algo} + HER, {every}"
 
@@ -180,32 +180,38 @@ def _train_states(model: BaseAlgorithm) -> Iterator[tuple[str, Any]]:
             yield name, value
 
 
+class NetworkMismatch(ValueError):
+    """A saved model whose networks cannot go into the model built: its message says how they differ."""
+
+
 def copy_networks(model: BaseAlgorithm, saved: BaseAlgorithm) -> None:
     """Put ``saved``'s actor and critics (and their targets) into ``model``; ``model``'s optimisers stay
-    fresh. Networks of other shapes are a :class:`UserError` naming the difference."""
+    fresh. Networks of other shapes or of another backend raise :class:`NetworkMismatch`."""
     if is_jax(model) != is_jax(saved):
-        raise UserError("the saved model was trained by another backend than [apprentice] backend asks for")
+        theirs, mine = ("sbx", "sb3") if is_jax(saved) else ("sb3", "sbx")
+        raise NetworkMismatch(f"networks of another backend ({theirs}, where {mine} is built)")
     if not is_jax(model):
         try:
             model.policy.load_state_dict(saved.policy.state_dict())
         except RuntimeError as exc:
-            raise UserError(f"other networks ({first_line(exc)})") from None
+            raise NetworkMismatch(f"other networks ({first_line(exc)})") from None
         return
     import jax
 
     for name, state in _train_states(model):
         source = getattr(saved.policy, name)
         # The weights, their targets and CrossQ's batch-norm statistics: what acting and bootstrapping read.
-        fields = {
-            key: getattr(source, key)
-            for key in ("params", "target_params", "batch_stats")
-            if hasattr(state, key)
-        }
+        keys = [key for key in ("params", "target_params", "batch_stats") if hasattr(state, key)]
+        fields = {key: getattr(source, key) for key in keys}
         for key, value in fields.items():
-            mine, theirs = getattr(state, key), value
-            shapes = jax.tree_util.tree_map(np.shape, mine), jax.tree_util.tree_map(np.shape, theirs)
+            shapes = (
+                jax.tree_util.tree_map(np.shape, getattr(state, key)),
+                jax.tree_util.tree_map(np.shape, value),
+            )
             if shapes[0] != shapes[1]:
-                raise UserError(f"other networks ({name}.{key}: {shapes[1]} where {shapes[0]} is built)")
+                raise NetworkMismatch(
+                    f"other networks ({name}.{key}: {shapes[1]} where {shapes[0]} is built)"
+                )
         setattr(model.policy, name, state.replace(**fields))
 
 

@@ -32,6 +32,7 @@ from experts.learners import (
     ENTROPY_ALGORITHMS,
     NETWORKS_DIGEST,
     SB3_CLASSES,
+    NetworkMismatch,
     backend_of_file,
     copy_networks,
     is_jax,
@@ -217,9 +218,7 @@ def start_from_policy(model: BaseAlgorithm, path: Path) -> None:
     """
     try:
         copy_networks(model, load_model(path))
-    except UserError as exc:
-        if "does not exist" in str(exc) or "cannot be loaded" in str(exc):
-            raise
+    except NetworkMismatch as exc:
         raise UserError(
             f"model file {path} has {exc} than [apprentice] asks for; rerun `irl learn --force`"
         ) from None

@@ -273,7 +273,7 @@ def test_an_sbx_warm_start_copies_the_networks_and_refuses_other_shapes_or_backe
     with pytest.raises(UserError, match=r"has other networks .* than \[apprentice\] asks for"):
         _apprentice(wider, init_from=tmp_path / "first.zip")
     torch_settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 50, "learning_starts": 100})
-    with pytest.raises(UserError, match="another backend"):
+    with pytest.raises(UserError, match=r"has networks of another backend \(sbx, where sb3 is built\) than"):
         _apprentice(torch_settings, init_from=tmp_path / "first.zip")
 
 
