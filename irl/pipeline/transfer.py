@@ -158,7 +158,7 @@ def _train_and_score(
     seed = transfer_seed(cfg.seed, agent.name, env_id)
     on = "the task reward" if reward is None else f"w = {np.round(reward.w, 3).tolist()}"
     start_from = "from scratch" if source is None else "from the task-only agent"
-    log(f"transfer: {agent.name} in {env_id}: {settings.learner} {start_from} on {on}")
+    log(f"transfer: {agent.name} in {env_id}: {settings.learner}, {start_from} on {on}")
     start = time.perf_counter()
     model, metrics = train(
         settings,
