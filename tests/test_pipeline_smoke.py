@@ -428,7 +428,9 @@ def test_a_given_agent_takes_the_task_only_agents_place_as_the_fine_tunes_start(
     assert main(["transfer", "--run-dir", str(run)]) == 0
     err = capsys.readouterr().err
     assert "the agent to fine-tune, scored as it is" in err and "finished earlier; reused" in err
-    assert "fine-tuned/true-reward in PandaReach-v3: sb3 td3 + HER, every step, from the task-only agent" in err
+    assert (
+        "fine-tuned/true-reward in PandaReach-v3: sb3 td3 + HER, every step, from the task-only agent" in err
+    )
 
 
 def _history(ws, lam):
