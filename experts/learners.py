@@ -225,9 +225,8 @@ def weights_finite(model: BaseAlgorithm) -> bool:
 
 
 def network_bytes(model: BaseAlgorithm) -> bytes:
-    """The actor's and critics' weights as bytes: equal networks, equal bytes."""
-    if not is_jax(model):
-        return b"".join(t.detach().numpy().tobytes() for t in model.policy.state_dict().values())
+    """An sbx model's actor and critic weights as bytes: equal networks, equal bytes (SB3's are in its
+    file's ``policy.pth``)."""
     import jax
 
     leaves = jax.tree_util.tree_leaves([state.params for _, state in _train_states(model)])

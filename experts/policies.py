@@ -12,7 +12,7 @@ import torch
 
 from common.errors import UserError
 from common.files import file_digest
-from experts.learners import NETWORKS_DIGEST
+from experts.learners import NETWORKS_DIGEST, greedy_actions, is_jax
 from features.styles import Style
 
 
@@ -116,8 +116,6 @@ class SB3Policy:
     """
 
     def __init__(self, model) -> None:  # noqa: ANN001  (any SB3 or sbx off-policy algorithm)
-        from experts.learners import is_jax
-
         self.model = model
         self.policy = model.policy
         self.policy.set_training_mode(False)
@@ -132,8 +130,6 @@ class SB3Policy:
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         if self.jax:
-            from experts.learners import greedy_actions
-
             return greedy_actions(self.policy, obs)
         return self._act({key: torch.as_tensor(value) for key, value in obs.items()})
 

@@ -187,18 +187,19 @@ def _learner_settings(config: Config, backend: str, algo: str, train_freq: int) 
     return dataclasses.replace(settings, backend=backend, algo=algo, train_freq=train_freq)
 
 
-def _training_steps_per_s(settings: Any, config: Config, steps: int) -> float:
-    """Env steps/s of ``steps`` steps of training, after a warm-up that fills the buffer past
-    ``learning_starts`` and runs (so compiles) the update."""
+def _timed_training(settings: Any, config: Config, steps: int) -> tuple[OffPolicyAlgorithm, Any, float]:
+    """A model of ``settings``, its env (the caller closes it) and its env steps/s over ``steps`` steps
+    of training, timed after a warm-up that fills the buffer past ``learning_starts`` and runs (so
+    compiles) the update."""
     run = config.run
     env = training_env(EnvSettings(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0))
     model = build_model(settings, env, seed=0)
+    assert isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None
     model.learn(total_timesteps=settings.learning_starts + settings.batch_size)
     start = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
     elapsed = time.perf_counter() - start
-    env.close()
-    return steps / elapsed
+    return model, env, steps / elapsed
 
 
 def bench_learners(config: Config, sizes: BenchSizes, log: Log) -> list[dict[str, Any]]:
@@ -210,7 +211,8 @@ def bench_learners(config: Config, sizes: BenchSizes, log: Log) -> list[dict[str
     rows = []
     for backend, algo, train_freq in learners:
         settings = _learner_settings(config, backend, algo, train_freq)
-        steps_per_s = _training_steps_per_s(settings, config, sizes.training_steps)
+        _, env, steps_per_s = _timed_training(settings, config, sizes.training_steps)
+        env.close()
         rows.append(
             {
                 "learner": settings.learner,
@@ -232,15 +234,9 @@ def bench_training(config: Config, sizes: BenchSizes, log: Log) -> dict[str, Any
     """The baseline learner's training (SB3 TD3 + HER) against its ceiling: env steps/s of training, the
     gradient step (``model.train``) and HER's ``sample`` alone in ms, and the plain-torch update of the
     same networks on random batches (:mod:`experts.ceiling`), all in this process."""
-    run = config.run
     settings = _learner_settings(config, *BASELINE_LEARNER)
-    env = training_env(EnvSettings(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0))
-    model = build_model(settings, env, seed=0)
-    assert isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None
-    model.learn(total_timesteps=settings.learning_starts + settings.batch_size)  # a buffer to sample
-    start = time.perf_counter()
-    model.learn(total_timesteps=sizes.training_steps, reset_num_timesteps=False)
-    steps_per_s = sizes.training_steps / (time.perf_counter() - start)
+    model, env, steps_per_s = _timed_training(settings, config, sizes.training_steps)
+    assert model.replay_buffer is not None
     start = time.perf_counter()
     model.train(gradient_steps=sizes.gradient_steps, batch_size=settings.batch_size)
     step_ms = 1000 * (time.perf_counter() - start) / sizes.gradient_steps

@@ -84,3 +84,12 @@ def test_a_goal_region_with_the_style_must_still_hold_goals(write_config):
     config = load_config(write_config(text.replace("z >= 0.2", "z <= 0.1")))
     keep = config.demo_goal_filter()
     assert keep(np.array([0.0, 0.0, 0.05])) and not keep(np.array([0.0, 0.0, 0.12]))
+
+
+def test_the_configs_learner_table_is_the_learner_registrys():
+    """irl.config keeps its own copy (it must not import torch) of what experts.learners builds."""
+    from experts.learners import SB3_ALGOS, SBX_ALGOS
+    from irl.config.sections import LEARNER_ALGOS, RL_ALGOS
+
+    assert LEARNER_ALGOS == {"sb3": SB3_ALGOS, "sbx": SBX_ALGOS}
+    assert set(RL_ALGOS) == set(SB3_ALGOS) | set(SBX_ALGOS)

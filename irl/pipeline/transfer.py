@@ -108,7 +108,9 @@ def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | Non
     }
     learner |= {k: v for k, v in later.items() if v != _LATER_KEYS[k]}
     apprentice = {
-        k: v for k, v in sections["apprentice"].items() if _LATER_APPRENTICE_KEYS.get(k, not v) != v
+        k: v
+        for k, v in sections["apprentice"].items()
+        if k not in _LATER_APPRENTICE_KEYS or v != _LATER_APPRENTICE_KEYS[k]
     }
     record = {
         "method": agent.method,
