@@ -241,7 +241,8 @@ def add_episodes(
     buffer, horizon = model.replay_buffer, episodes.horizon
     assert isinstance(buffer, HerReplayBuffer), "apprentices learn with a HER buffer"
     rewards = reward_fn(episodes.achieved_goal[:, 1:], episodes.desired_goal[:, 1:]).astype(np.float32)
-    actions = model.policy.scale_action(episodes.action)
+    # Within the action space: an imported dataset's actions may lie outside the bounds the env clips to.
+    actions = np.clip(model.policy.scale_action(episodes.action), -1.0, 1.0)
     for e in range(len(episodes)):
         for t in range(horizon):
             last = t == horizon - 1

@@ -199,6 +199,8 @@ STAGES: tuple[Stage, ...] = (
         outputs=_every_method(_method_outputs),
         target="irl/summary.json",
         needs=("features",),
+        # the demonstrations themselves only where apprentices replay them
+        extra_inputs=lambda config, paths: (paths.demos,) if config.apprentice.demo_episodes else (),
         method_outputs=_method_outputs,
         load_side_by_side=_load_learn_side_by_side,
     ),

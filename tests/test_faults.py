@@ -208,11 +208,12 @@ def test_reused_episodes_that_overflow_the_buffer_are_refused_before_any_trainin
     features_run, tmp_path, capsys
 ):
     run = _copy(features_run, tmp_path)
-    overrides = ["--set", "apprentice.buffer_size=300", "--set", "apprentice.reuse_episodes=8"]
+    overrides = ["--set", "apprentice.buffer_size=500", "--set", "apprentice.reuse_episodes=8"]
+    overrides += ["--set", "apprentice.demo_episodes=3"]  # 8 + 3 episodes of 50 steps > 500
     assert (
         main(["learn", "--config", SMOKE, "--run-dir", str(run), "--method", "projection", *overrides]) == 2
     )
-    assert "reuse_episodes = 8 episodes of 50 steps do not fit apprentice.buffer_size = 300" in _one_line(
+    assert "demo_episodes = 11 episodes of 50 steps do not fit apprentice.buffer_size = 500" in _one_line(
         capsys.readouterr().err
     )
     assert not (run / "irl/projection").exists()

@@ -123,3 +123,16 @@ def test_a_stamp_of_an_older_artifact_layout_is_stale(tmp_path, smoke_config):
     assert stage_status(config, paths)["expert"] == "stale (written by an older layout of the artifacts)"
     assert main(["expert", "--run-dir", str(run)]) == 0
     assert stage_status(config, paths)["expert"] == "up to date"
+
+
+def test_apprentices_replay_the_demonstrations_when_asked(smoke_features, tmp_path, capsys):
+    """apprentice.demo_episodes = k: the first k demonstrations start every apprentice's buffer (after the
+    random episodes for one trained from scratch), the demonstrations become an input of learn, and the
+    stamp names the learner with them."""
+    run = Path(shutil.copytree(smoke_features, tmp_path / "run"))
+    _irl(capsys, "learn", "--run-dir", run, "--method", "projection", "--set", "apprentice.demo_episodes=3")
+    scratch, warm = (json.loads((run / f"irl/projection/iter_00{i}/metrics.json").read_text()) for i in (1, 2))
+    assert scratch["warm_start_from"] is None and scratch["reused_transitions"] == (8 + 3) * 50  # 8 random
+    assert warm["warm_start_from"] == 1 and warm["reused_transitions"] == 3 * 50
+    stamp = json.loads((run / "stamps/learn-projection.json").read_text())
+    assert "demos.npz" in stamp["inputs"] and stamp["learner"].endswith(", 3 demonstrations in each buffer")

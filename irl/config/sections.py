@@ -230,6 +230,12 @@ class ApprenticeConfig(AgentConfig):
         "episodes of iteration 0's random rollouts, rewards recomputed under w, that start the replay "
         "buffer of an apprentice trained from scratch (at most irl.mu_episodes); 0 = none",
     )
+    demo_episodes: int = non_negative(
+        0,
+        "an integer",
+        "demonstration episodes (the first ones, at most [demos] episodes), rewards under w, that start "
+        "every apprentice's replay buffer, relabelled by HER like its own steps (Nair et al. 2018); 0 = none",
+    )
 
 
 @dataclass

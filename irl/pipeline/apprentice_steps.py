@@ -10,7 +10,7 @@ import numpy as np
 
 from common.errors import UserError
 from common.files import read_json, to_json
-from experts.episodes import load_episodes
+from experts.episodes import Episodes, load_episodes
 from experts.policies import PolicySpec, Random, Saved, behaviour_digest
 from experts.seeding import Stream, apprentice_seed, episode_seeds
 from experts.training import EarlyStop, save_model, train
@@ -33,10 +33,13 @@ class ApprenticeSteps:
         self.config, self.method, self.mu_expert, self.store, self.log = config, method, mu_expert, store, log
         self.feature_map = feature_map_of(config)
         self.reuse = min(config.apprentice.reuse_episodes, config.irl.mu_episodes)
-        if self.reuse * config.run.horizon > config.apprentice.buffer_size:
+        self.demos = self._demonstrations()
+        replayed = self.reuse + (0 if self.demos is None else len(self.demos))
+        if replayed * config.run.horizon > config.apprentice.buffer_size:
             raise UserError(
-                f"apprentice.reuse_episodes = {self.reuse} episodes of {config.run.horizon} steps do not "
-                f"fit apprentice.buffer_size = {config.apprentice.buffer_size}; lower one or raise the other"
+                f"apprentice.reuse_episodes + demo_episodes = {replayed} episodes of {config.run.horizon} "
+                f"steps do not fit apprentice.buffer_size = {config.apprentice.buffer_size}; lower them or "
+                "raise buffer_size"
             )
         self.scratch = agent_settings(config.apprentice, config.features.gamma)
         self.warm = dataclasses.replace(self.scratch, timesteps=config.apprentice.warm_start_timesteps)
@@ -79,7 +82,7 @@ class ApprenticeSteps:
             env_settings(self.config, Stream.APPRENTICE_TRAIN, seed, reward_fn=reward),
             init_from=parent_model,
             early_stop=self.early_stop(reward),
-            replay=self.replayed_episodes() if parent is None else None,
+            replay=self.replayed_episodes(from_scratch=parent is None),
         )
         if metrics["stopped_early"]:
             self._say(f"iteration {index}: matched the expert under w after {metrics['timesteps']} env steps")
@@ -137,9 +140,20 @@ class ApprenticeSteps:
             lambda achieved, desired: reward.gap_to(self.mu_expert, achieved, desired, gamma) <= gap,
         )
 
-    def replayed_episodes(self) -> Any:
-        """Iteration 0's random episodes, which start the buffer of an apprentice trained from scratch."""
-        if self.reuse == 0:
+    def replayed_episodes(self, from_scratch: bool) -> Episodes | None:
+        """The episodes that start an apprentice's buffer: iteration 0's random ones for an apprentice
+        trained from scratch (a warm one starts from a policy that already moves), then the
+        demonstrations for every apprentice when ``demo_episodes`` asks for them."""
+        parts = [] if self.demos is None else [self.demos]
+        if from_scratch and self.reuse > 0:
+            random = self.store.paths.mu_episodes(self.store.method, 0)
+            parts.insert(0, load_episodes(random, "rerun with `irl learn --force`").take(slice(self.reuse)))
+        return Episodes.concatenate(parts) if parts else None
+
+    def _demonstrations(self) -> Episodes | None:
+        """The first ``demo_episodes`` demonstrations, or None when no apprentice replays them."""
+        wanted = self.config.apprentice.demo_episodes
+        if wanted == 0:
             return None
-        random = self.store.paths.mu_episodes(self.store.method, 0)
-        return load_episodes(random, "rerun with `irl learn --force`").take(slice(self.reuse))
+        demos = load_episodes(self.store.paths.demos, "rerun `irl demos --force`")
+        return demos.take(slice(wanted))
