@@ -136,3 +136,17 @@ def test_apprentices_replay_the_demonstrations_when_asked(smoke_features, tmp_pa
     assert warm["warm_start_from"] == 1 and warm["reused_transitions"] == 3 * 50
     stamp = json.loads((run / "stamps/learn-projection.json").read_text())
     assert "demos.npz" in stamp["inputs"] and stamp["learner"].endswith(", 3 demonstrations in each buffer")
+
+
+def test_a_transferred_agent_is_kept_across_settings_only_the_loop_reads():
+    """Demonstrations in the apprentices' buffers change no transferred agent, so its key is the same;
+    a setting its own learner reads (the networks) is a new agent."""
+    from irl.config import load_config
+    from irl.pipeline.transfer import _Agent, _agent_key
+
+    def key(*overrides):
+        config = load_config(CONFIGS / "reach_avoid.toml", list(overrides))
+        return _agent_key(config, _Agent("true-reward", np.array([1.0, 0.0])), "PandaReach-v3", None)
+
+    assert key("apprentice.demo_episodes=100") == key()
+    assert key("apprentice.net_arch=[32, 32]") != key()

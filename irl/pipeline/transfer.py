@@ -81,6 +81,8 @@ from irl.pipeline.wiring import (
 _LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": []}
 #: The same for [apprentice] keys: the learner's library and update rhythm.
 _LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1}
+#: [apprentice] keys of the IRL loop alone, which no transferred agent reads.
+_LOOP_ONLY_APPRENTICE_KEYS = ("demo_episodes",)
 
 
 @dataclass(frozen=True)
@@ -110,7 +112,8 @@ def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | Non
     apprentice = {
         k: v
         for k, v in sections["apprentice"].items()
-        if k not in _LATER_APPRENTICE_KEYS or v != _LATER_APPRENTICE_KEYS[k]
+        if k not in _LOOP_ONLY_APPRENTICE_KEYS
+        and (k not in _LATER_APPRENTICE_KEYS or v != _LATER_APPRENTICE_KEYS[k])
     }
     record = {
         "method": agent.method,
