@@ -274,14 +274,15 @@ def test_a_start_box_the_arm_cannot_reach_is_refused_before_any_training(smoke_r
 
 @pytest.mark.slow
 def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, tmp_path, capsys):
-    """[transfer] algo, joint_angles and start_box reach the agents; the yardstick alone (recovered =
-    false) needs no method's agent, and the same yardstick is reused once the methods' agents join."""
+    """[transfer] algo, net_arch, joint_angles and start_box reach the agents; the yardstick alone
+    (recovered = false) needs no method's agent, and the same yardstick is reused once the methods'
+    agents join."""
     from experts.training import load_model
 
     run = own_copy(smoke_run, tmp_path)
     box = "transfer.start_box=[[-0.08, -0.1, 0.12], [0.12, 0.1, 0.28]]"
     options = ["transfer.timesteps=120", 'transfer.envs=["PandaReach-v3", "PandaReachJoints-v3"]']
-    options += ["transfer.algo=tqc", "transfer.joint_angles=true", box]
+    options += ["transfer.algo=tqc", "transfer.net_arch=[24, 8]", "transfer.joint_angles=true", box]
     sets = [part for option in options for part in ("--set", option)]
     assert main(["transfer", "--run-dir", str(run), *sets, "--set", "transfer.recovered=false"]) == 0
     results = json.loads((run / "transfer/results.json").read_text())
@@ -291,6 +292,7 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
     joints = load_model(run / "transfer/true-reward/PandaReachJoints-v3/model.zip")
     plain = load_model(run / "transfer/true-reward/PandaReach-v3/model.zip")
     assert type(joints).__name__ == "_TQC"
+    assert joints.policy_kwargs["net_arch"] == [24, 8]  # not [apprentice]'s [16]
     assert joints.observation_space["observation"].shape == (13,)  # 6 of the robot + 7 joint angles
     assert plain.observation_space["observation"].shape == (6,)  # joint angles only in joint control
     capsys.readouterr()
@@ -375,7 +377,8 @@ def test_fresh_false_trains_the_fine_tunes_alone(smoke_run, tmp_path, capsys):
     [
         (["transfer.fine_tune_from=nowhere.zip"], "transfer.fine_tune_from = 'nowhere.zip' does not exist"),
         (["transfer.algo=sac"], "is a TD3 agent and transfer.algo = 'sac'; set transfer.algo = 'td3'"),
-        (["apprentice.net_arch=[32]"], "has hidden layers [16] and apprentice.net_arch = [32]"),
+        (["apprentice.net_arch=[32]"], "has hidden layers [16] and the transfer agents [32]"),
+        (["transfer.net_arch=[8, 8]"], "has hidden layers [16] and the transfer agents [8, 8]; set transfer"),
         (['transfer.envs=["PandaReachJoints-v3"]'], "give an agent made for PandaReachJoints-v3"),
         (["transfer.fine_tune=false"], "transfer.fine_tune_from is read only with transfer.fine_tune = true"),
         (['transfer.envs=["PandaReach-v3","PandaReachJoints-v3"]'], "is an agent of one env"),

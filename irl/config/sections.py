@@ -281,6 +281,13 @@ class TransferConfig:
         "learner of the fresh agents and their yardstick, with HER and the rest of [apprentice]'s settings "
         "(sac, tqc: no action noise; their entropy explores)",
     )
+    net_arch: list[int] = spec(
+        [],
+        "[] or a list of integers >= 1",
+        lambda v: all(isinstance(n, int) and n >= 1 for n in v),
+        "hidden layers of the fresh agents and their yardstick; []: [apprentice] net_arch (a learner from "
+        "scratch on 30,000 steps may want wider ones than a warm-started apprentice)",
+    )
     joint_angles: bool = spec(
         False,
         "true or false",
@@ -312,7 +319,7 @@ class TransferConfig:
         "",
         "'' or the path of a saved model (.zip)",
         lambda v: isinstance(v, str),
-        "with fine_tune: fine-tune this agent (SB3, of [transfer] algo and [apprentice] net_arch, made for "
+        "with fine_tune: fine-tune this agent (of [transfer] algo and net_arch, [apprentice] backend, made for "
         "the one env of [transfer] envs) instead of training the task-only agent; '': train it",
     )
     recovered: bool = spec(

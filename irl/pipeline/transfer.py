@@ -78,11 +78,16 @@ from irl.pipeline.wiring import (
 
 #: [transfer] keys added after the first agents were kept, with the values those agents were made with:
 #: a key at that value is left out of the agent's digest, so those agents stay reusable.
-_LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": []}
+_LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": [], "net_arch": []}
 #: The same for [apprentice] keys: the learner's library and update rhythm.
 _LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1}
 #: [apprentice] keys of the IRL loop alone, which no transferred agent reads.
 _LOOP_ONLY_APPRENTICE_KEYS = ("demo_episodes",)
+
+
+def transfer_net_arch(config: Config) -> tuple[int, ...]:
+    """The hidden layers of the transfer agents: [transfer] net_arch, or [apprentice]'s where it is []."""
+    return tuple(config.transfer.net_arch or config.apprentice.net_arch)
 
 
 @dataclass(frozen=True)
@@ -107,6 +112,7 @@ def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | Non
         "algo": config.transfer.algo,
         "joint_angles": variant.joint_angles,
         "start_box": config.transfer.start_box,
+        "net_arch": config.transfer.net_arch,
     }
     learner |= {k: v for k, v in later.items() if v != _LATER_KEYS[k]}
     apprentice = {
@@ -159,6 +165,7 @@ def _train_and_score(
         algo=cfg.algo,
         timesteps=cfg.timesteps,
         learning_rate=cfg.learning_rate,
+        net_arch=transfer_net_arch(config),
     )
     seed = transfer_seed(cfg.seed, agent.name, env_id)
     on = "the task reward" if reward is None else f"w = {np.round(reward.w, 3).tolist()}"
@@ -249,11 +256,11 @@ def check_fine_tune_source(config: Config) -> None:
             f"{named} was trained by {backend} and apprentice.backend = {config.apprentice.backend!r}; "
             f"set apprentice.backend = {backend!r}"
         )
-    layers = list(model.policy_kwargs.get("net_arch", []))
-    if layers != list(config.apprentice.net_arch):
+    layers, wanted = list(model.policy_kwargs.get("net_arch", [])), list(transfer_net_arch(config))
+    if layers != wanted:
         raise UserError(
-            f"{named} has hidden layers {layers} and apprentice.net_arch = {config.apprentice.net_arch}; "
-            f"set apprentice.net_arch = {layers}"
+            f"{named} has hidden layers {layers} and the transfer agents {wanted}; "
+            f"set transfer.net_arch = {layers}"
         )
 
 
