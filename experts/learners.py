@@ -139,10 +139,14 @@ def learner_class(backend: str, algo: str) -> type[OffPolicyAlgorithm]:
     return SB3_CLASSES[algo] if backend == "sb3" else sbx_classes()[algo]
 
 
-def learner_name(backend: str, algo: str, train_freq: int) -> str:
-    """How reports and stamps name a learner, e.g. ``sbx tqc + HER, 4 gradient steps every 4 env steps``."""
-    every = "every step" if train_freq == 1 else f"{train_freq} gradient steps every {train_freq} env steps"
-    return f"{backend} {algo} + HER, {every}"
+def learner_name(backend: str, algo: str, train_freq: int, gradient_steps: int = -1) -> str:
+    """How reports and stamps name a learner, e.g. ``sbx tqc + HER, 4 gradient steps every 4 env steps``
+    (``gradient_steps`` -1: as many as ``train_freq``)."""
+    steps = train_freq if gradient_steps == -1 else gradient_steps
+    if steps == train_freq == 1:
+        return f"{backend} {algo} + HER, every step"
+    env_steps = "env step" if train_freq == 1 else f"{train_freq} env steps"
+    return f"{backend} {algo} + HER, {steps} gradient step{'s' * (steps > 1)} every {env_steps}"
 
 
 def backend_and_algo(model: BaseAlgorithm) -> tuple[str, str]:

@@ -65,10 +65,16 @@ class AgentSettings:
     noise_sigma: float
     backend: str = "sb3"
     train_freq: int = 1  # env steps between updates, and gradient steps in each (one batched call in sbx)
+    gradient_steps: int = -1  # gradient steps in each update instead; -1: train_freq's
+
+    @property
+    def updates(self) -> int:
+        """Gradient steps in each update."""
+        return self.train_freq if self.gradient_steps == -1 else self.gradient_steps
 
     @property
     def learner(self) -> str:
-        return learner_name(self.backend, self.algo, self.train_freq)
+        return learner_name(self.backend, self.algo, self.train_freq, self.updates)
 
 
 @dataclass(frozen=True)
@@ -196,7 +202,7 @@ def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
         batch_size=settings.batch_size,
         gamma=settings.gamma,
         train_freq=settings.train_freq,
-        gradient_steps=settings.train_freq,
+        gradient_steps=settings.updates,
         action_noise=None if entropy else _action_noise(settings, env.action_space),
         replay_buffer_class=HerReplayBuffer,
         replay_buffer_kwargs={

@@ -182,9 +182,11 @@ BENCH_LEARNERS = [
 ]
 
 
-def _learner_settings(config: Config, backend: str, algo: str, train_freq: int) -> Any:
+def _learner_settings(config: Config, backend: str, algo: str, train_freq: int, gradient_steps: int) -> Any:
     settings = agent_settings(config.apprentice, config.features.gamma)
-    return dataclasses.replace(settings, backend=backend, algo=algo, train_freq=train_freq)
+    return dataclasses.replace(
+        settings, backend=backend, algo=algo, train_freq=train_freq, gradient_steps=gradient_steps
+    )
 
 
 def _timed_training(settings: Any, config: Config, steps: int) -> tuple[OffPolicyAlgorithm, Any, float]:
@@ -206,18 +208,19 @@ def bench_learners(config: Config, sizes: BenchSizes, log: Log) -> list[dict[str
     """Training env steps/s of each learner with the apprentice's networks, batch and HER, side by side
     in this process, each as a ratio to :data:`BASELINE_LEARNER` measured in the same run."""
     apprentice = config.apprentice
-    own = (apprentice.backend, apprentice.algo, apprentice.train_freq)
-    learners = BENCH_LEARNERS + ([own] if own not in BENCH_LEARNERS else [])
+    own = (apprentice.backend, apprentice.algo, apprentice.train_freq, apprentice.gradient_steps)
+    learners = [(*learner, -1) for learner in BENCH_LEARNERS]
+    learners += [own] if own not in learners else []
     rows = []
-    for backend, algo, train_freq in learners:
-        settings = _learner_settings(config, backend, algo, train_freq)
+    for backend, algo, train_freq, gradient_steps in learners:
+        settings = _learner_settings(config, backend, algo, train_freq, gradient_steps)
         _, env, steps_per_s = _timed_training(settings, config, sizes.training_steps)
         env.close()
         rows.append(
             {
                 "learner": settings.learner,
                 "env_steps_per_s": steps_per_s,
-                "apprentice": own == (backend, algo, train_freq),
+                "apprentice": own == (backend, algo, train_freq, gradient_steps),
             }
         )
     baseline = rows[0]["env_steps_per_s"]

@@ -261,6 +261,19 @@ def test_an_sbx_learner_gives_the_same_numbers_for_the_same_seed_and_others_for_
     assert digests[0] == digests[1] != digests[2] and None not in digests
 
 
+@pytest.mark.parametrize(
+    ("train_freq", "gradient_steps", "named"),
+    [(4, 8, "8 gradient steps every 4 env steps"), (1, 2, "2 gradient steps every env step")],
+)
+def test_gradient_steps_set_the_updates_per_env_step(train_freq, gradient_steps, named):
+    settings = AgentSettings(
+        algo="td3", **{**SBX, "timesteps": 200, "train_freq": train_freq, "gradient_steps": gradient_steps}
+    )
+    model, metrics = _apprentice(settings)
+    assert metrics["learner"] == f"sbx td3 + HER, {named}"
+    assert model._n_updates == gradient_steps * ((200 - 100) // train_freq)  # twice the updates per env step
+
+
 def test_an_sbx_warm_start_copies_the_networks_and_refuses_other_shapes_or_backends(tmp_path):
     first, _ = _apprentice(AgentSettings(algo="td3", **SBX))
     save_model(first, tmp_path / "first.zip")

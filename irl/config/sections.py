@@ -61,6 +61,13 @@ class AgentConfig:
     train_freq: int = positive_int(
         1, "env steps between updates, and gradient steps in each (sbx runs them in one batched call)"
     )
+    gradient_steps: int = spec(
+        -1,
+        "-1 or an integer >= 1",
+        lambda v: isinstance(v, int) and (v == -1 or v >= 1),
+        "gradient steps in each update instead (more than train_freq: more updates per env step); -1: "
+        "train_freq's",
+    )
     timesteps: int = positive_int(5000, "env steps of training")
     learning_rate: float = positive(1e-3, "Adam learning rate")
     batch_size: int = positive_int(256, "minibatch size")

@@ -80,7 +80,7 @@ from irl.pipeline.wiring import (
 #: a key at that value is left out of the agent's digest, so those agents stay reusable.
 _LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": [], "net_arch": []}
 #: The same for [apprentice] keys: the learner's library and update rhythm.
-_LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1}
+_LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1, "gradient_steps": -1}
 #: [apprentice] keys of the IRL loop alone, which no transferred agent reads.
 _LOOP_ONLY_APPRENTICE_KEYS = ("demo_episodes",)
 

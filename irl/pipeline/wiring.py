@@ -51,7 +51,7 @@ def stage_learner(stage: str, config: Config) -> str | None:
 
     section: AgentConfig = getattr(config, section_name)
     algo = config.transfer.algo if stage == "transfer" else section.algo
-    name = learner_name(section.backend, algo, section.train_freq)
+    name = learner_name(section.backend, algo, section.train_freq, section.gradient_steps)
     demos = min(config.apprentice.demo_episodes, config.demos.episodes) if stage == "learn" else 0
     return f"{name}, {demos} demonstrations in each buffer" if demos else name
 
