@@ -131,7 +131,8 @@ def test_apprentices_replay_the_demonstrations_when_asked(smoke_features, tmp_pa
     stamp names the learner with them."""
     run = Path(shutil.copytree(smoke_features, tmp_path / "run"))
     _irl(capsys, "learn", "--run-dir", run, "--method", "projection", "--set", "apprentice.demo_episodes=3")
-    scratch, warm = (json.loads((run / f"irl/projection/iter_00{i}/metrics.json").read_text()) for i in (1, 2))
+    metrics = [json.loads((run / f"irl/projection/iter_00{i}/metrics.json").read_text()) for i in (1, 2)]
+    scratch, warm = metrics
     assert scratch["warm_start_from"] is None and scratch["reused_transitions"] == (8 + 3) * 50  # 8 random
     assert warm["warm_start_from"] == 1 and warm["reused_transitions"] == 3 * 50
     stamp = json.loads((run / "stamps/learn-projection.json").read_text())

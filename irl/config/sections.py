@@ -326,8 +326,8 @@ class TransferConfig:
         "",
         "'' or the path of a saved model (.zip)",
         lambda v: isinstance(v, str),
-        "with fine_tune: fine-tune this agent (of [transfer] algo and net_arch, [apprentice] backend, made for "
-        "the one env of [transfer] envs) instead of training the task-only agent; '': train it",
+        "with fine_tune: fine-tune this agent (of [transfer] algo and net_arch, [apprentice] backend, made "
+        "for the one env of [transfer] envs) instead of training the task-only agent; '': train it",
     )
     recovered: bool = spec(
         True,
