@@ -149,5 +149,5 @@ def test_a_transferred_agent_is_kept_across_settings_only_the_loop_reads():
         config = load_config(CONFIGS / "reach_avoid.toml", list(overrides))
         return _agent_key(config, _Agent("true-reward", np.array([1.0, 0.0])), "PandaReach-v3", None)
 
-    assert key("apprentice.demo_episodes=100") == key()
+    assert key("apprentice.demo_episodes=0") == key("apprentice.demo_episodes=100")
     assert key("apprentice.net_arch=[32, 32]") != key()
