@@ -295,6 +295,12 @@ class TransferConfig:
         "hidden layers of the fresh agents and their yardstick; []: [apprentice] net_arch (a learner from "
         "scratch on 30,000 steps may want wider ones than a warm-started apprentice)",
     )
+    gradient_steps: int = spec(
+        -1,
+        "-1 or an integer >= 1",
+        lambda v: isinstance(v, int) and (v == -1 or v >= 1),
+        "gradient steps in each update of the fresh agents and their yardstick; -1: [apprentice]'s",
+    )
     joint_angles: bool = spec(
         False,
         "true or false",

@@ -73,12 +73,13 @@ from irl.pipeline.wiring import (
     feature_map_of,
     rollout_runner,
     stage_learner,
+    transfer_gradient_steps,
     true_weights,
 )
 
 #: [transfer] keys added after the first agents were kept, with the values those agents were made with:
 #: a key at that value is left out of the agent's digest, so those agents stay reusable.
-_LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": [], "net_arch": []}
+_LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": [], "net_arch": [], "gradient_steps": -1}
 #: The same for [apprentice] keys: the learner's library and update rhythm.
 _LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1, "gradient_steps": -1}
 #: [apprentice] keys of the IRL loop alone, which no transferred agent reads.
@@ -113,6 +114,7 @@ def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | Non
         "joint_angles": variant.joint_angles,
         "start_box": config.transfer.start_box,
         "net_arch": config.transfer.net_arch,
+        "gradient_steps": config.transfer.gradient_steps,
     }
     learner |= {k: v for k, v in later.items() if v != _LATER_KEYS[k]}
     apprentice = {
@@ -166,6 +168,7 @@ def _train_and_score(
         timesteps=cfg.timesteps,
         learning_rate=cfg.learning_rate,
         net_arch=transfer_net_arch(config),
+        gradient_steps=transfer_gradient_steps(config),
     )
     seed = transfer_seed(cfg.seed, agent.name, env_id)
     on = "the task reward" if reward is None else f"w = {np.round(reward.w, 3).tolist()}"

@@ -43,17 +43,27 @@ LEARNER_SECTIONS = {
 
 def stage_learner(stage: str, config: Config) -> str | None:
     """The learner that trains the agents of ``stage`` (e.g. ``sbx td3 + HER, every step``), None for a
-    stage that trains no RL agent or a scripted expert. Transfer agents take [transfer] algo."""
+    stage that trains no RL agent or a scripted expert. Transfer agents take [transfer] algo and
+    gradient_steps."""
     section_name = LEARNER_SECTIONS.get(stage)
     if section_name is None or (stage == "expert" and config.expert.algo == "scripted"):
         return None
     from experts.learners import learner_name
 
     section: AgentConfig = getattr(config, section_name)
-    algo = config.transfer.algo if stage == "transfer" else section.algo
-    name = learner_name(section.backend, algo, section.train_freq, section.gradient_steps)
+    if stage == "transfer":
+        algo, gradient_steps = config.transfer.algo, transfer_gradient_steps(config)
+    else:
+        algo, gradient_steps = section.algo, section.gradient_steps
+    name = learner_name(section.backend, algo, section.train_freq, gradient_steps)
     demos = min(config.apprentice.demo_episodes, config.demos.episodes) if stage == "learn" else 0
     return f"{name}, {demos} demonstrations in each buffer" if demos else name
+
+
+def transfer_gradient_steps(config: Config) -> int:
+    """The transfer agents' gradient steps per update: [transfer]'s, or [apprentice]'s where it is -1."""
+    steps = config.transfer.gradient_steps
+    return config.apprentice.gradient_steps if steps == -1 else steps
 
 
 def feature_map_of(config: Config) -> FeatureMap:
