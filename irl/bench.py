@@ -182,7 +182,9 @@ BENCH_LEARNERS = [
 ]
 
 
-def _learner_settings(config: Config, backend: str, algo: str, train_freq: int, gradient_steps: int) -> Any:
+def _learner_settings(
+    config: Config, backend: str, algo: str, train_freq: int, gradient_steps: int = -1
+) -> Any:
     settings = agent_settings(config.apprentice, config.features.gamma)
     return dataclasses.replace(
         settings, backend=backend, algo=algo, train_freq=train_freq, gradient_steps=gradient_steps
