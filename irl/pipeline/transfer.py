@@ -75,6 +75,7 @@ from irl.pipeline.wiring import (
     rollout_runner,
     stage_learner,
     transfer_gradient_steps,
+    transfer_net_arch,
     true_weights,
 )
 
@@ -101,11 +102,6 @@ def _transfer_settings(config: Config) -> "AgentSettings":
         net_arch=transfer_net_arch(config),
         gradient_steps=transfer_gradient_steps(config),
     )
-
-
-def transfer_net_arch(config: Config) -> tuple[int, ...]:
-    """The hidden layers of the transfer agents: [transfer] net_arch, or [apprentice]'s where it is []."""
-    return tuple(config.transfer.net_arch or config.apprentice.net_arch)
 
 
 @dataclass(frozen=True)

@@ -60,6 +60,11 @@ def stage_learner(stage: str, config: Config) -> str | None:
     return f"{name}, {demos} demonstrations in each buffer" if demos else name
 
 
+def transfer_net_arch(config: Config) -> tuple[int, ...]:
+    """The hidden layers of the transfer agents: [transfer] net_arch, or [apprentice]'s where it is []."""
+    return tuple(config.transfer.net_arch or config.apprentice.net_arch)
+
+
 def transfer_gradient_steps(config: Config) -> int:
     """The transfer agents' gradient steps per update: [transfer]'s, or [apprentice]'s where it is -1."""
     steps = config.transfer.gradient_steps
