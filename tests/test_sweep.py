@@ -99,6 +99,16 @@ def test_a_seed_that_fails_is_in_the_summary_and_the_others_finish(swept):
 
 
 @pytest.mark.slow
+def test_a_sweep_whose_every_seed_fails_still_reports_each_failure(tmp_path):
+    run = tmp_path / "smoke"
+    (run / "seeds" / "0" / "demos.npz").mkdir(parents=True)  # as above, for the one seed there is
+    assert main(["sweep", "--config", SMOKE, "--run-dir", str(run), "--seeds", "0"]) == 0
+    summary = json.loads((run / "sweep/summary.json").read_text())
+    assert summary["finished"] == 0 and list(summary["failed"]) == ["0"]
+    assert "seed 0: " in (run / "sweep/report/index.html").read_text()
+
+
+@pytest.mark.slow
 def test_a_seed_of_a_sweep_equals_a_single_run_with_that_seed(swept, tmp_path):
     alone = tmp_path / "alone"
     assert main(["pipeline", "--config", SMOKE, "--run-dir", str(alone), "--set", "run.seed=1"]) == 0

@@ -35,6 +35,12 @@ def _cell(stats: dict[str, Any] | None, key: str, digits: int = 3) -> str:
 def plot_seeds(summary: dict[str, Any], path: Path) -> None:
     """Per policy and metric: every seed's score, and the IQM with its 95% bootstrap interval."""
     metrics = _metrics(summary)
+    if not metrics:  # no seed finished: the report lists why
+        fig, ax = new_figure()
+        ax.text(0.5, 0.5, "no seed finished", ha="center", va="center")
+        ax.axis("off")
+        save_figure(fig, path)
+        return
     fig, axes = new_figure(1, len(metrics), figsize=(6 * len(metrics), 4), squeeze=False)
     names = list(summary["policies"])
     for ax, (metric, label) in zip(axes[0], metrics.items(), strict=True):
