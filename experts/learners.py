@@ -139,10 +139,9 @@ def learner_class(backend: str, algo: str) -> type[OffPolicyAlgorithm]:
     return SB3_CLASSES[algo] if backend == "sb3" else sbx_classes()[algo]
 
 
-def learner_name(backend: str, algo: str, train_freq: int, gradient_steps: int = -1) -> str:
-    """How reports and stamps name a learner, e.g. ``sbx tqc + HER, 4 gradient steps every 4 env steps``
-    (``gradient_steps`` -1: as many as ``train_freq``)."""
-    steps = train_freq if gradient_steps == -1 else gradient_steps
+def learner_name(backend: str, algo: str, train_freq: int, steps: int) -> str:
+    """How reports and stamps name a learner that takes ``steps`` gradient steps every ``train_freq`` env
+    steps, e.g. ``sbx tqc + HER, 4 gradient steps every 4 env steps``."""
     if steps == train_freq == 1:
         return f"{backend} {algo} + HER, every step"
     env_steps = "env step" if train_freq == 1 else f"{train_freq} env steps"

@@ -37,7 +37,6 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -68,19 +67,14 @@ from irl.pipeline.rundir import (
 )
 from irl.pipeline.schemas import Scores, TransferResults, scores_from
 from irl.pipeline.wiring import (
-    agent_settings,
     env_settings,
     env_variant,
     feature_map_of,
     rollout_runner,
     stage_learner,
-    transfer_gradient_steps,
-    transfer_net_arch,
+    transfer_settings,
     true_weights,
 )
-
-if TYPE_CHECKING:
-    from experts.training import AgentSettings
 
 #: [transfer] keys added after the first agents were kept, with the values those agents were made with:
 #: a key at that value is left out of the agent's digest, so those agents stay reusable.
@@ -89,19 +83,6 @@ _LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": [], "net_arch"
 _LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1, "gradient_steps": -1}
 #: [apprentice] keys of the IRL loop alone, which no transferred agent reads.
 _LOOP_ONLY_APPRENTICE_KEYS = ("demo_episodes",)
-
-
-def _transfer_settings(config: Config) -> "AgentSettings":
-    """The learner of every transfer agent: [apprentice]'s, with what [transfer] sets of its own."""
-    cfg = config.transfer
-    return dataclasses.replace(
-        agent_settings(config.apprentice, config.features.gamma),
-        algo=cfg.algo,
-        timesteps=cfg.timesteps,
-        learning_rate=cfg.learning_rate,
-        net_arch=transfer_net_arch(config),
-        gradient_steps=transfer_gradient_steps(config),
-    )
 
 
 @dataclass(frozen=True)
@@ -175,7 +156,7 @@ def _train_and_score(
         log(f"transfer: {agent.name} in {env_id}: finished earlier; reused")
         return scores_from(done, str(folder / "metrics.json"))
     reward = None if agent.w is None else LinearReward.for_apprentice(feature_map_of(config), agent.w)
-    settings = _transfer_settings(config)
+    settings = transfer_settings(config)
     seed = transfer_seed(cfg.seed, agent.name, env_id)
     on = "the task reward" if reward is None else f"w = {np.round(reward.w, 3).tolist()}"
     start_from = "from scratch" if source is None else "from the task-only agent"
@@ -265,7 +246,7 @@ def check_fine_tune_source(config: Config) -> None:
             f"{named} was trained by {backend} and apprentice.backend = {config.apprentice.backend!r}; "
             f"set apprentice.backend = {backend!r}"
         )
-    layers, wanted = list(model.policy_kwargs.get("net_arch", [])), list(transfer_net_arch(config))
+    layers, wanted = list(model.policy_kwargs.get("net_arch", [])), list(transfer_settings(config).net_arch)
     if layers != wanted:
         raise UserError(
             f"{named} has hidden layers {layers} and the transfer agents {wanted}; "

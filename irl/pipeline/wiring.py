@@ -41,34 +41,32 @@ LEARNER_SECTIONS = {
 }
 
 
+def transfer_settings(config: Config) -> "AgentSettings":
+    """The learner of every transfer agent: [apprentice]'s, with what [transfer] sets of its own
+    (``net_arch`` [] and ``gradient_steps`` -1 keep [apprentice]'s)."""
+    cfg, apprentice = config.transfer, config.apprentice
+    return dataclasses.replace(
+        agent_settings(apprentice, config.features.gamma),
+        algo=cfg.algo,
+        timesteps=cfg.timesteps,
+        learning_rate=cfg.learning_rate,
+        net_arch=tuple(cfg.net_arch or apprentice.net_arch),
+        gradient_steps=apprentice.gradient_steps if cfg.gradient_steps == -1 else cfg.gradient_steps,
+    )
+
+
 def stage_learner(stage: str, config: Config) -> str | None:
     """The learner that trains the agents of ``stage`` (e.g. ``sbx td3 + HER, every step``), None for a
-    stage that trains no RL agent or a scripted expert. Transfer agents take [transfer] algo and
-    gradient_steps."""
+    stage that trains no RL agent or a scripted expert."""
     section_name = LEARNER_SECTIONS.get(stage)
     if section_name is None or (stage == "expert" and config.expert.algo == "scripted"):
         return None
-    from experts.learners import learner_name
-
-    section: AgentConfig = getattr(config, section_name)
     if stage == "transfer":
-        algo, gradient_steps = config.transfer.algo, transfer_gradient_steps(config)
-    else:
-        algo, gradient_steps = section.algo, section.gradient_steps
-    name = learner_name(section.backend, algo, section.train_freq, gradient_steps)
+        name = transfer_settings(config).learner
+    else:  # the name reads no gamma
+        name = agent_settings(getattr(config, section_name), config.features.gamma).learner
     demos = min(config.apprentice.demo_episodes, config.demos.episodes) if stage == "learn" else 0
     return f"{name}, {demos} demonstrations in each buffer" if demos else name
-
-
-def transfer_net_arch(config: Config) -> tuple[int, ...]:
-    """The hidden layers of the transfer agents: [transfer] net_arch, or [apprentice]'s where it is []."""
-    return tuple(config.transfer.net_arch or config.apprentice.net_arch)
-
-
-def transfer_gradient_steps(config: Config) -> int:
-    """The transfer agents' gradient steps per update: [transfer]'s, or [apprentice]'s where it is -1."""
-    steps = config.transfer.gradient_steps
-    return config.apprentice.gradient_steps if steps == -1 else steps
 
 
 def feature_map_of(config: Config) -> FeatureMap:
