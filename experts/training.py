@@ -180,9 +180,11 @@ def _action_noise(settings: AgentSettings, action_space: Any) -> Any:
     return None
 
 
-def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
-    """A fresh learner of ``settings.backend`` and ``settings.algo`` with a HER replay buffer on ``env``
-    (a VecEnv).
+def build_model(
+    settings: AgentSettings, env: Any, seed: int, buffer_class: type[HerReplayBuffer] = HerReplayBuffer
+) -> BaseAlgorithm:
+    """A fresh learner of ``settings.backend`` and ``settings.algo`` with a HER replay buffer
+    (``buffer_class``) on ``env`` (a VecEnv).
 
     SAC, TQC and CrossQ take the same settings but their exploration noise (their entropy explores) and
     keep their library's own policy class and entropy tuning (``ent_coef = "auto"``).
@@ -204,7 +206,7 @@ def build_model(settings: AgentSettings, env: Any, seed: int) -> BaseAlgorithm:
         train_freq=settings.train_freq,
         gradient_steps=settings.updates,
         action_noise=None if entropy else _action_noise(settings, env.action_space),
-        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_class=buffer_class,
         replay_buffer_kwargs={
             "n_sampled_goal": settings.her_k,
             "goal_selection_strategy": settings.her_strategy,

@@ -72,6 +72,10 @@ PEERS = PeerResults(
         _entry(rate, 0.3, method=m, budget=b, train_env_steps=b, train_wall_s=b / 100)
         for m, rate in (("gail", 0.2), ("airl", 0.1), ("true-reward", 0.5))
         for b in (20480, 81920)
+    )
+    + tuple(
+        _entry(rate, 0.3, method=m, budget=20000, train_env_steps=20000, train_wall_s=90.0)
+        for m, rate in (("gail-her", 0.9), ("airl-her", 0.8), ("true-reward-her", 1.0))
     ),
 )
 
@@ -79,9 +83,12 @@ PEERS = PeerResults(
 def test_gail_and_airl_get_a_row_per_budget_in_the_run_env_and_a_clause_in_the_finding():
     rows = baseline_rows(EVALUATION, None, ["max-margin"], "PandaReach-v3", PEERS)
     yardstick = "true reward -> PPO (peers' yardstick)"
+    same_learner = ["GAIL (same learner)", "AIRL (same learner)"]
+    same_yardstick = "true reward -> the apprentices' learner (same-learner yardstick)"
     assert [row[0] for row in rows[3:]] == ["GAIL (imitation)"] * 2 + ["AIRL (imitation)"] * 2 + [
         yardstick
-    ] * 2
+    ] * 2 + [*same_learner, same_yardstick]
+    assert rows[-1][-1] == "20000 env steps (90 s)"
     assert rows[3][1:] == [
         "PandaReach-v3",
         "all",
@@ -93,7 +100,7 @@ def test_gail_and_airl_get_a_row_per_budget_in_the_run_env_and_a_clause_in_the_f
     text = baseline_finding(EVALUATION, None, ["max-margin"], "PandaReach-v3", PEERS)
     clause = "adversarial imitation on the same demonstrations: GAIL (imitation) 0.20 (0.15-0.20) / 0.30"
     assert f"{clause} after 20480 env steps, GAIL" in text
-    assert (
-        "AIRL (imitation) 0.10 (0.05-0.10) / 0.30 after 81920 env steps; PPO, their generator, on the" in text
-    )
-    assert text.endswith(f"{yardstick} 0.50 (0.45-0.50) / 0.30 after 81920 env steps.")
+    assert "AIRL (imitation) 0.10 (0.05-0.10) / 0.30 after 81920 env steps, GAIL (same learner)" in text
+    assert "AIRL (same learner) 0.80 (0.75-0.80) / 0.30 after 20000 env steps; their learners on the" in text
+    assert f"{yardstick} 0.50 (0.45-0.50) / 0.30 after 81920 env steps, {same_yardstick}" in text
+    assert text.endswith(f"{same_yardstick} 1.00 (0.95-1.00) / 0.30 after 20000 env steps.")

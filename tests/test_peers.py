@@ -12,13 +12,14 @@ import sys
 import numpy as np
 import pytest
 
+from experts import adversarial_her
 from experts.adversarial import ROUND_STEPS, GoalInputs
 from experts.bc import policy_inputs
 from experts.envs import EnvSettings, make_env
 from experts.policies import Generator
 from experts.seeding import Stream
 from irl.cli import main
-from irl.config import PEER_ROUND_STEPS
+from irl.config import PEER_ROUND_STEPS, SAME_LEARNER_METHODS
 from tests.conftest import ROOT
 
 FAST_RUN = (
@@ -44,6 +45,31 @@ def _hide_imitation(tmp_path):
 
 def test_the_config_knows_the_generators_round():
     assert PEER_ROUND_STEPS == ROUND_STEPS
+
+
+def test_the_config_knows_the_same_learner_methods():
+    assert SAME_LEARNER_METHODS == adversarial_her.SAME_LEARNER_METHODS
+
+
+@pytest.mark.parametrize(
+    ("setting", "key"),
+    [("her_timesteps = 900\nher_round = 1000", "peers.her_timesteps"), ("her_round = 49", "peers.her_round")],
+    ids=["budget below one discriminator round", "round shorter than an episode"],
+)
+def test_a_same_learner_budget_without_an_update_is_one_line_exit_2(
+    capsys, tmp_path, write_config, setting, key
+):
+    config = write_config(f"[peers]\nmethods = ['gail-her']\n{setting}\n")
+    run = tmp_path / "run"
+    code = main(["peers", "--config", str(config), "--run-dir", str(run)])
+    assert code == 2 and key in _one_line_error(capsys.readouterr().err)
+    assert not run.exists()
+
+
+def test_imitation_methods_alone_need_no_same_learner_round(tmp_path, write_config):
+    """The same-learner rounds are checked only where a same-learner method trains."""
+    config = write_config("[peers]\nmethods = ['gail']\nher_round = 49\n")
+    assert main(["configure", "--config", str(config), "--run-dir", str(tmp_path / "run")]) == 0
 
 
 @pytest.mark.parametrize(
@@ -165,7 +191,8 @@ def test_peers_on_the_smoke_run(capsys, tmp_path, smoke_config):
     run = tmp_path / "run"
     assert main(["pipeline", "--config", str(smoke_config), "--run-dir", str(run)]) == 0
     budgets = f"peers.budgets=[{ROUND_STEPS}, {2 * ROUND_STEPS}]"
-    assert main(["peers", "--run-dir", str(run), "--set", budgets]) == 0
+    imitation = "peers.methods=['gail', 'airl']"  # the same-learner ones: the test below
+    assert main(["peers", "--run-dir", str(run), "--set", budgets, "--set", imitation]) == 0
     results = json.loads((run / "peers" / "results.json").read_text())
     agents = results["agents"]
     assert [(a["method"], a["budget"]) for a in agents] == [
@@ -185,3 +212,74 @@ def test_peers_on_the_smoke_run(capsys, tmp_path, smoke_config):
     assert report.count("| GAIL (imitation) |") == 2 and report.count("| AIRL (imitation) |") == 2
     assert report.count("| true reward -> PPO (peers' yardstick) |") == 2
     assert "adversarial imitation on the same demonstrations" in report
+
+
+def _scripted_demos(episodes: int):
+    from experts.policies import Scripted
+    from experts.rollouts import RolloutRunner
+
+    with RolloutRunner("PandaReach-v3", 50) as runner:
+        return runner.run(Scripted(), np.arange(1000, 1000 + episodes))
+
+
+@pytest.mark.peers
+@pytest.mark.parametrize("method", SAME_LEARNER_METHODS)
+def test_her_relabels_with_the_discriminators_reward(method):
+    """A few hundred steps of each same-learner method: every transition the learner is trained on,
+    relabelled by HER or not, carries the discriminator's current reward, not the task's."""
+    from experts.adversarial_her import SameLearnerSettings, train_same_learner
+    from experts.training import AgentSettings
+    from features import get_feature_map
+
+    feature_map, demos = get_feature_map("reach_rbf"), _scripted_demos(4)
+    agent = AgentSettings("td3", 400, 1e-3, 64, 0.05, 0.95, (16,), 2000, 100, "future", 4, "gaussian", 0.1)
+    env = EnvSettings("PandaReach-v3", 50, Stream.PEERS_TRAIN, 3)
+    model, disc, metrics = train_same_learner(
+        SameLearnerSettings(method, 200, 3, 0), agent, env, demos, feature_map
+    )
+    assert metrics["timesteps"] == 400 and metrics["disc_updates"] == 3 * 2  # rounds after an episode ended
+    buffer, true_env = model.replay_buffer, make_env(EnvSettings("PandaReach-v3", 50, Stream.EVALUATION, 0))
+    for _ in range(2):  # the reward moves with the discriminator, and the samples with it
+        batch = buffer.sample(256)
+        achieved = batch.next_observations["achieved_goal"].numpy()
+        desired = batch.observations["desired_goal"].numpy()
+        rewards = batch.rewards.numpy().ravel()
+        np.testing.assert_allclose(rewards, disc.reward(achieved, desired), rtol=1e-5, atol=1e-6)
+        true = true_env.unwrapped.compute_reward(achieved, desired, {})
+        assert not np.allclose(rewards, true)
+        phi, phi_next = adversarial_her.transition_features(
+            feature_map, demos.achieved_goal, demos.desired_goal
+        )
+        disc.update((phi[:64], phi_next[:64]), (phi[:64], phi_next[:64]))
+    assert np.ptp(disc.reward(achieved, desired)) > 0  # a reward that tells states apart
+
+
+@pytest.mark.peers
+@pytest.mark.slow
+def test_same_learner_peers_on_the_smoke_run(capsys, tmp_path, smoke_config):
+    """gail-her and airl-her (and their yardstick) on a tiny budget: trained on the apprentices' learner,
+    kept with the discriminator, scored, reused when up to date and shown in the report."""
+    run = tmp_path / "run"
+    assert main(["pipeline", "--config", str(smoke_config), "--run-dir", str(run)]) == 0
+    settings = [
+        "peers.methods=['gail-her', 'airl-her']",
+        "peers.her_timesteps=300",
+        "peers.her_round=150",
+        "peers.her_disc_updates=2",
+    ]
+    assert main(["peers", "--run-dir", str(run), *(f"--set={s}" for s in settings)]) == 0
+    agents = json.loads((run / "peers" / "results.json").read_text())["agents"]
+    assert [a["method"] for a in agents] == ["gail-her", "airl-her", "true-reward-her"]
+    for agent in agents:
+        assert agent["train_env_steps"] == agent["budget"] == 300
+        assert agent["learner"] == "sb3 td3 + HER, every step"
+        folder = run / "peers" / agent["method"] / "budget_300"
+        assert (folder / "model.zip").is_file()
+        assert (folder / "discriminator.pt").is_file() == (agent["method"] != "true-reward-her")
+    capsys.readouterr()
+    assert main(["peers", "--run-dir", str(run)]) == 0
+    assert "peers: up to date" in capsys.readouterr().err
+    assert main(["report", "--run-dir", str(run)]) == 0
+    report = (run / "report" / "report.md").read_text()
+    assert "| GAIL (same learner) |" in report and "| AIRL (same learner) |" in report
+    assert "| true reward -> the apprentices' learner (same-learner yardstick) |" in report

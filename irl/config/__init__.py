@@ -7,16 +7,20 @@ By job: :mod:`~irl.config.fields` (field helpers), :mod:`~irl.config.sections` (
 
 from irl.config.load import apply_override, describe_keys, load_config, parse_value, section_toml
 from irl.config.sections import (
+    IMITATION_METHODS,
     JOINT_CONTROL_ENVS,
     PEER_ROUND_STEPS,
+    SAME_LEARNER_METHODS,
     AgentConfig,
     Config,
 )
 from irl.config.validate import config_from_dict
 
 __all__ = [
+    "IMITATION_METHODS",
     "JOINT_CONTROL_ENVS",
     "PEER_ROUND_STEPS",
+    "SAME_LEARNER_METHODS",
     "AgentConfig",
     "Config",
     "apply_override",

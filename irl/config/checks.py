@@ -6,7 +6,7 @@ import numpy as np
 from common.errors import UserError
 from features.maps import MAP_STYLE, READABLE_ENVS
 from features.styles import GOAL_HIGH, GOAL_LOW
-from irl.config.sections import LEARNER_ALGOS, Config
+from irl.config.sections import LEARNER_ALGOS, SAME_LEARNER_METHODS, Config
 
 
 def check_across_sections(config: Config, source: str) -> None:
@@ -15,6 +15,7 @@ def check_across_sections(config: Config, source: str) -> None:
     _check_goals(config, source)
     _check_fine_tune(config, source)
     _check_learners(config, source)
+    _check_same_learner_peers(config, source)
     if not config.peers.methods and not config.peers.yardstick:
         raise UserError(
             f"{source}: peers.methods is empty and peers.yardstick false: `irl peers` has nothing to train"
@@ -37,6 +38,25 @@ def _check_learners(config: Config, source: str) -> None:
                 f"{source}: {algo_key} = {algo!r} is not a learner of {backend_key} = {backend!r} (it has "
                 f"{', '.join(LEARNER_ALGOS[backend])}); set {backend_key} = {other!r} or another algo"
             )
+
+
+def _check_same_learner_peers(config: Config, source: str) -> None:
+    """gail-her and airl-her: a round holds a finished episode, and the budget at least one round (else
+    the discriminator never learns and its reward is its random start)."""
+    cfg, horizon = config.peers, config.run.horizon
+    if not set(cfg.methods) & set(SAME_LEARNER_METHODS):
+        return
+    if cfg.her_round < horizon:
+        raise UserError(
+            f"{source}: peers.her_round = {cfg.her_round} ends before the first episode does (run.horizon = "
+            f"{horizon}): the discriminator would have nothing of the learner's; set it >= {horizon}"
+        )
+    if cfg.her_timesteps < cfg.her_round:
+        raise UserError(
+            f"{source}: peers.her_timesteps = {cfg.her_timesteps} is below one discriminator round "
+            f"(peers.her_round = {cfg.her_round}): its reward would never be trained; raise it or lower "
+            "peers.her_round"
+        )
 
 
 def _check_fine_tune(config: Config, source: str) -> None:

@@ -22,7 +22,9 @@ TRANSFER_REWARDS = ("mean", "largest-lambda", "last")
 TRANSFER_ALGOS = RL_ALGOS
 JOINT_CONTROL_ENVS = ("PandaReachJoints-v3", "PandaReachJointsDense-v3")
 EVALUATED_APPRENTICES = ("mixtures", "all")
-PEER_METHODS = ("gail", "airl")  # the adversarial learners of experts.adversarial
+IMITATION_METHODS = ("gail", "airl")  # imitation's, with their own generator (experts.adversarial)
+SAME_LEARNER_METHODS = ("gail-her", "airl-her")  # on the apprentices' learner (experts.adversarial_her)
+PEER_METHODS = IMITATION_METHODS + SAME_LEARNER_METHODS
 PEER_GENERATORS = ("ppo", "sac")
 PEER_ROUND_STEPS = 2048  # experts.adversarial.ROUND_STEPS: a budget below one round trains nothing
 
@@ -354,19 +356,22 @@ def _budgets(v: Any) -> bool:
 
 @dataclass
 class PeersConfig:
-    """[peers]: GAIL and AIRL from imitation on the run's demonstrations (`irl peers`, an optional extra)."""
+    """[peers]: GAIL and AIRL on the run's demonstrations (`irl peers`, an optional extra): imitation's,
+    with its own generator, and on the apprentices' learner with HER (``gail-her``, ``airl-her``)."""
 
     methods: list[str] = spec(
         list(PEER_METHODS),
         "a list of " + ", ".join(PEER_METHODS),
         lambda v: all(m in PEER_METHODS for m in v) and len(set(v)) == len(v),
-        "adversarial imitation methods `irl peers` trains (empty: the yardstick only)",
+        "adversarial imitation methods `irl peers` trains: imitation's (gail, airl) and the same on "
+        "[apprentice]'s learner, over phi, relabelled by HER (gail-her, airl-her); empty: the yardstick only",
     )
     yardstick: bool = spec(
         True,
         "true or false",
         lambda v: isinstance(v, bool),
-        "also train the generator's learner on the true reward, the same budgets (needs no imitation)",
+        "also train each learner of the methods on the true reward, the same budgets (needs no imitation); "
+        "with no method, imitation's generator",
     )
     budgets: list[int] = spec(
         [20480, 81920],
@@ -378,6 +383,17 @@ class PeersConfig:
         "ppo", PEER_GENERATORS, "the generator's RL algorithm: PPO as in imitation's benchmark, or SAC"
     )
     seed: int = spec(0, "an integer >= 0", lambda v: v >= 0, "root of the adversarial learners' own seeds")
+    her_timesteps: int = positive_int(
+        20000, "env steps of gail-her and airl-her (and their yardstick): [apprentice]'s learner from scratch"
+    )
+    her_round: int = positive_int(
+        1000, "gail-her, airl-her: learner env steps between the discriminator's rounds of updates"
+    )
+    her_disc_updates: int = positive_int(
+        20,
+        "gail-her, airl-her: discriminator steps each round, each on [apprentice] batch_size "
+        "demonstration transitions against as many of the learner's",
+    )
 
 
 @dataclass

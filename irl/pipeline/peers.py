@@ -13,8 +13,14 @@ AIRL's reward network is kept beside each of its generators (``airl_reward.pt``,
 and the action of this env: it can score or train agents wherever those are the same (other goals,
 other starts of ``PandaReach-v3``), not in joint control, whose actions are 7 joint steps. It is not
 transferred here.
+
+``gail-her`` and ``airl-her`` are the same adversarial rewards on the apprentices' learner
+(:mod:`experts.adversarial_her`: over phi, relabelled by HER), trained for ``[peers] her_timesteps`` env
+steps; their yardstick (``true-reward-her``) is that learner on the true reward for as many. Each keeps
+its model (``model.zip``) and, but for the yardstick, its discriminator (``discriminator.pt``).
 """
 
+import dataclasses
 import shutil
 import time
 from pathlib import Path
@@ -25,33 +31,46 @@ import numpy as np
 from common.files import content_key, file_digest, finished_with_key, staged_folder, write_json
 from common.records import to_json_data, write_record
 from experts.adversarial import PeerSettings, require_imitation, train_peer, train_yardstick
+from experts.adversarial_her import SameLearnerSettings, train_same_learner
 from experts.demos import load_demos
 from experts.episodes import Episodes
-from experts.policies import Generator
+from experts.policies import Generator, Saved
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, derived_seed, episode_seeds
+from experts.training import save_model, train
 from features import LinearReward
-from irl.config import Config
+from irl.config import IMITATION_METHODS, SAME_LEARNER_METHODS, Config
 from irl.pipeline.evaluate import policy_scores
 from irl.pipeline.freshness import Log
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import load_expert_features
-from irl.pipeline.rundir import TRUE_REWARD_AGENT, RunPaths
+from irl.pipeline.rundir import SAME_LEARNER_YARDSTICK, TRUE_REWARD_AGENT, RunPaths
 from irl.pipeline.schemas import PeerResults, Scores, scores_from
-from irl.pipeline.wiring import feature_map_of, rollout_runner, true_weights
+from irl.pipeline.wiring import agent_settings, env_settings, feature_map_of, rollout_runner, true_weights
 
 GENERATOR = "generator.zip"
 AIRL_REWARD = "airl_reward.pt"
+MODEL = "model.zip"  # a same-learner agent
+DISCRIMINATOR = "discriminator.pt"  # its discriminator's state (imitation's reward network)
+#: The agents that train on [apprentice]'s learner, not on imitation's generator.
+ON_THE_APPRENTICES_LEARNER = (*SAME_LEARNER_METHODS, SAME_LEARNER_YARDSTICK)
+YARDSTICKS = (TRUE_REWARD_AGENT, SAME_LEARNER_YARDSTICK)
 
 
 def _key(config: Config, paths: RunPaths, method: str) -> str:
     """Everything a method's training depends on: finished work is reused only when it is equal."""
     sections = config.to_dict()
+    own = (
+        ("her_timesteps", "her_round", "her_disc_updates", "seed")
+        if method in ON_THE_APPRENTICES_LEARNER
+        else ("budgets", "generator", "seed")
+    )
     record = {
         "method": method,
-        "demos": None if method == TRUE_REWARD_AGENT else file_digest(paths.demos),
+        "demos": None if method in YARDSTICKS else file_digest(paths.demos),
         "config": {k: sections[k] for k in ("run", "style", "features", "evaluate")},
-        "peers": {k: sections["peers"][k] for k in ("budgets", "generator", "seed")},
+        "peers": {k: sections["peers"][k] for k in own},
+        "apprentice": sections["apprentice"] if method in ON_THE_APPRENTICES_LEARNER else None,
         "style": config.expert.style,
         "region": config.demos.goal_region,
     }
@@ -73,16 +92,18 @@ def _score_kept(
 ) -> Scores:
     """The generator ``method`` kept at one budget (``record``), scored on the evaluation seeds."""
     seeds = episode_seeds(Stream.EVALUATION, config.run.seed, config.evaluate.episodes)
-    episodes = runner.run(Generator(staging / _budget_folder(record["budget"]) / GENERATOR), seeds)
+    kept = staging / _budget_folder(record["budget"])
+    policy = Saved(kept / MODEL) if method in ON_THE_APPRENTICES_LEARNER else Generator(kept / GENERATOR)
     entry = policy_scores(
         config,
-        episodes,
+        runner.run(policy, seeds),
         mu_expert,
         kind="peer",
         method=method,
         budget=record["budget"],
         train_env_steps=record["env_steps"],
         train_wall_s=record["wall_s"],
+        learner=record.get("learner", ""),
     )
     violation = "" if entry.style is None else f", violation {entry.style.violation_rate:.3f}"
     log(
@@ -90,6 +111,65 @@ def _score_kept(
         f"success {entry.success_rate:.3f}{violation}, ||mu - mu_E|| {entry.mu_distance:.3f}"
     )
     return entry
+
+
+def _train_imitation(config: Config, method: str, demos: Episodes, staging: Path) -> list[dict[str, Any]]:
+    """imitation's GAIL or AIRL (or their generator on the true reward, :data:`TRUE_REWARD_AGENT`) to
+    every budget, each generator kept in ``staging``; the records of what was kept."""
+    import torch
+
+    budgets = tuple(config.peers.budgets)
+    seed = derived_seed(config.peers.seed, f"peers/{method}")
+    settings = PeerSettings(method, budgets, config.features.gamma, seed, config.peers.generator)
+
+    def keep(budget: int, generator: Any, reward_net: Any) -> None:
+        kept = staging / _budget_folder(budget)
+        kept.mkdir()
+        generator.save(kept / GENERATOR)
+        if method == "airl":
+            torch.save(reward_net.state_dict(), kept / AIRL_REWARD)
+
+    run, goals = config.run, config.demo_goal_filter()
+    if method == TRUE_REWARD_AGENT:  # r* = w* . phi - c, unit-normalised as transfer's yardstick
+        reward = LinearReward.for_apprentice(feature_map_of(config), true_weights(config)[0])
+        return train_yardstick(settings, reward, run.env_id, run.horizon, keep, goals)
+    return train_peer(settings, demos, run.env_id, run.horizon, keep, goals)
+
+
+def _train_on_the_apprentices_learner(
+    config: Config, method: str, demos: Episodes, staging: Path
+) -> list[dict[str, Any]]:
+    """gail-her or airl-her (or the learner on the true reward, :data:`SAME_LEARNER_YARDSTICK`) for
+    ``[peers] her_timesteps``, kept in ``staging``; the record of what was kept."""
+    import torch
+
+    cfg = config.peers
+    agent = dataclasses.replace(
+        agent_settings(config.apprentice, config.features.gamma), timesteps=cfg.her_timesteps
+    )
+    seed = derived_seed(cfg.seed, f"peers/{method}")
+    # On the demonstrations' goals, as the apprentices and imitation's generators.
+    env = dataclasses.replace(
+        env_settings(config, Stream.PEERS_TRAIN, seed), goal_ok=config.demo_goal_filter()
+    )
+    kept = staging / _budget_folder(cfg.her_timesteps)
+    kept.mkdir()
+    if method == SAME_LEARNER_YARDSTICK:
+        reward = LinearReward.for_apprentice(feature_map_of(config), true_weights(config)[0])
+        model, metrics = train(agent, dataclasses.replace(env, reward_fn=reward), progress_bar=False)
+    else:
+        settings = SameLearnerSettings(method, cfg.her_round, cfg.her_disc_updates, seed)
+        model, disc, metrics = train_same_learner(settings, agent, env, demos, feature_map_of(config))
+        torch.save(disc.state_dict(), kept / DISCRIMINATOR)
+    save_model(model, kept / MODEL)
+    return [
+        {
+            "budget": cfg.her_timesteps,
+            "env_steps": metrics["timesteps"],
+            "wall_s": metrics["train_wall_s"],
+            "learner": metrics["learner"],
+        }
+    ]
 
 
 def _train_and_score(
@@ -101,35 +181,20 @@ def _train_and_score(
     runner: RolloutRunner,
     log: Log,
 ) -> list[Scores]:
-    """Train ``method`` (or the yardstick, :data:`TRUE_REWARD_AGENT`) to every budget and score each
-    kept generator; its folder appears whole."""
-    import torch
-
+    """Train ``method`` (or a yardstick of :data:`YARDSTICKS`) and score what it kept; its folder
+    appears whole."""
     folder, key = paths.peer(method), _key(config, paths, method)
     if (done := finished_with_key(folder, key, "peer metrics", "peers --force")) is not None:
         log(f"peers: {method}: finished earlier; reused")
         return [scores_from(agent, str(folder / "metrics.json")) for agent in done["agents"]]
-    budgets = tuple(config.peers.budgets)
-    seed = derived_seed(config.peers.seed, f"peers/{method}")
-    settings = PeerSettings(method, budgets, config.features.gamma, seed, config.peers.generator)
-    source = "the true reward" if method == TRUE_REWARD_AGENT else f"{len(demos)} demonstrations"
-    log(f"peers: {method}: training on {source} to {budgets[-1]} env steps")
+    on_apprentices = method in ON_THE_APPRENTICES_LEARNER
+    steps = config.peers.her_timesteps if on_apprentices else config.peers.budgets[-1]
+    source = "the true reward" if method in YARDSTICKS else f"{len(demos)} demonstrations"
+    log(f"peers: {method}: training on {source} to {steps} env steps")
     with staged_folder(folder) as staging:
-
-        def keep(budget: int, generator: Any, reward_net: Any) -> None:
-            kept = staging / _budget_folder(budget)
-            kept.mkdir()
-            generator.save(kept / GENERATOR)
-            if method == "airl":
-                torch.save(reward_net.state_dict(), kept / AIRL_REWARD)
-
         start = time.perf_counter()
-        run, goals = config.run, config.demo_goal_filter()
-        if method == TRUE_REWARD_AGENT:  # r* = w* . phi - c, unit-normalised as transfer's yardstick
-            reward = LinearReward.for_apprentice(feature_map_of(config), true_weights(config)[0])
-            trained = train_yardstick(settings, reward, run.env_id, run.horizon, keep, goals)
-        else:
-            trained = train_peer(settings, demos, run.env_id, run.horizon, keep, goals)
+        trainer = _train_on_the_apprentices_learner if on_apprentices else _train_imitation
+        trained = trainer(config, method, demos, staging)
         agents = [_score_kept(config, staging, method, record, mu_expert, runner, log) for record in trained]
         write_json(
             staging / "metrics.json",
@@ -138,9 +203,20 @@ def _train_and_score(
     return agents
 
 
+def _learners(config: Config) -> list[str]:
+    """The methods, then the yardstick of each learner among them (imitation's alone when none)."""
+    methods, yardsticks = config.peers.methods, []
+    if config.peers.yardstick:
+        if not methods or set(methods) & set(IMITATION_METHODS):
+            yardsticks.append(TRUE_REWARD_AGENT)
+        if set(methods) & set(SAME_LEARNER_METHODS):
+            yardsticks.append(SAME_LEARNER_YARDSTICK)
+    return [*methods, *yardsticks]
+
+
 def run_peers(job: StageJob) -> None:
-    """GAIL, AIRL and their yardstick at every budget, scored on the evaluation seeds ->
-    ``peers/results.json``."""
+    """GAIL, AIRL (imitation's and the same-learner ones) and their yardsticks, scored on the evaluation
+    seeds -> ``peers/results.json``."""
     config, paths, log = job.config, job.paths, job.log
     if config.peers.methods:
         require_imitation()  # before anything is read or written: the extra is missing
@@ -149,9 +225,8 @@ def run_peers(job: StageJob) -> None:
     if job.force and paths.peers_dir.exists():
         shutil.rmtree(paths.peers_dir)
     agents: list[Scores] = []
-    learners = [*config.peers.methods, *([TRUE_REWARD_AGENT] if config.peers.yardstick else [])]
     with rollout_runner(config) as runner:
-        for method in learners:
+        for method in _learners(config):
             agents += _train_and_score(config, paths, method, demos, mu_expert, runner, log)
     results = PeerResults(
         budgets=list(config.peers.budgets),

@@ -13,6 +13,9 @@ MU_EPISODES = "mu_episodes.npz"
 #: The yardstick agent's name where a method's would be (``transfer/<name>/<env>/``, its results'
 #: ``method``): the agent ``irl transfer`` trains on the true reward.
 TRUE_REWARD_AGENT = "true-reward"
+#: The yardstick of the same-learner adversarial methods (``peers/<name>/``): [apprentice]'s learner on the
+#: true reward, for as many env steps as they take.
+SAME_LEARNER_YARDSTICK = "true-reward-her"
 #: The transfer agent trained on an env's own task reward, the start of every fine-tune there.
 TASK_ONLY_AGENT = "task-only"
 #: Where a transfer agent starts: from scratch, or from its env's task-only agent (a fine-tune).

@@ -218,15 +218,16 @@ class TransferResults:
 
 @dataclass(frozen=True)
 class PeerResults:
-    """``peers/results.json``: GAIL and AIRL (imitation) at each budget, scored like every policy."""
+    """``peers/results.json``: GAIL and AIRL (imitation's at each budget, the same-learner ones at their
+    [peers] her_timesteps), scored like every policy."""
 
     SCHEMA = 1
 
     budgets: list[int]
     demo_episodes: int
     generator: str  # the generators' RL algorithm ([peers] generator)
-    #: one entry per method (the yardstick: ``true-reward``) and budget: its scores, ``method``,
-    #: ``budget``, ``train_env_steps``, ``train_wall_s``
+    #: one entry per method (the yardsticks: ``true-reward``, ``true-reward-her``) and budget: its
+    #: scores, ``method``, ``budget``, ``train_env_steps``, ``train_wall_s``, ``learner``
     agents: tuple[Scores, ...]
 
 

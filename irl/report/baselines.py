@@ -3,15 +3,28 @@
 every env and on seen and unseen goals, with the agent the true reward trained the same way as the
 yardstick."""
 
-from irl.pipeline.rundir import FINE_TUNED, SCRATCH, TASK_ONLY_AGENT, TRUE_REWARD_AGENT
+from irl.pipeline.rundir import (
+    FINE_TUNED,
+    SAME_LEARNER_YARDSTICK,
+    SCRATCH,
+    TASK_ONLY_AGENT,
+    TRUE_REWARD_AGENT,
+)
 from irl.pipeline.schemas import EvaluationRecord, PeerResults, Scores, TransferResults
 from irl.report.document import rate_cell
 
 BC_CANNOT_ACT = "cannot act: its actions are end-effector displacements, this env takes 7 joint-angle steps"
 
 
-#: How the report names imitation's adversarial learners.
-PEER_LABELS = {"gail": "GAIL (imitation)", "airl": "AIRL (imitation)"}
+#: How the report names the adversarial learners: imitation's, and the same rewards on the apprentices'
+#: learner.
+PEER_LABELS = {
+    "gail": "GAIL (imitation)",
+    "airl": "AIRL (imitation)",
+    "gail-her": "GAIL (same learner)",
+    "airl-her": "AIRL (same learner)",
+    SAME_LEARNER_YARDSTICK: "true reward -> the apprentices' learner (same-learner yardstick)",
+}
 
 
 def _fine_tuned(agent: Scores) -> bool:
@@ -144,18 +157,18 @@ def _rate(entry: Scores) -> str:
 
 
 def _peers_clause(peers: PeerResults) -> str:
-    """GAIL and AIRL at each budget, then their generator on the true reward."""
+    """GAIL and AIRL at each budget, then their learners on the true reward."""
 
     def trained(yardstick: bool) -> str:
         return ", ".join(
             f"{_peer_label(peers, a)} {_rate(a)} after {a.train_env_steps} env steps"
             for a in peers.agents
-            if (a.method == TRUE_REWARD_AGENT) == yardstick
+            if (a.method in (TRUE_REWARD_AGENT, SAME_LEARNER_YARDSTICK)) == yardstick
         )
 
     leads = {
         False: "adversarial imitation on the same demonstrations",
-        True: f"{peers.generator.upper()}, their generator, on the true reward",
+        True: "their learners on the true reward",
     }
     return "".join(f"; {lead}: {part}" for yardstick, lead in leads.items() if (part := trained(yardstick)))
 

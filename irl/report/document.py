@@ -216,7 +216,9 @@ BASELINES_NOTE = (
     "envs (`make transfer`), and the true reward trains one more the same way: the yardstick, where a "
     "failure is the learner's, not a recovered reward's. GAIL "
     "and AIRL (imitation 1.0.1, PPO generator by default; `make peers`) learn from the same "
-    "demonstrations, a row per [peers] budget, their cost the generator's env steps and seconds. Rates "
+    "demonstrations, a row per [peers] budget, their cost the generator's env steps and seconds; GAIL "
+    "and AIRL (same learner) are their rewards over phi on the apprentices' learner, relabelled by HER, "
+    "beside that learner on the true reward (their yardstick). Rates "
     "with Wilson 95% intervals; under a [demos] goal_region, goals inside it (seen in the demonstrations) "
     "and outside (unseen) apart."
 )
