@@ -101,6 +101,11 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="each seed also runs `irl transfer` (its agents seeded by the seed); the summary holds them",
     )
+    commands["sweep"].add_argument(
+        "--peers",
+        action="store_true",
+        help="each seed also runs `irl peers` (seeded by the seed); its methods join the policies compared",
+    )
     return parser
 
 
@@ -152,6 +157,7 @@ def run(args: argparse.Namespace) -> None:
                 log=_log,
                 grid=grid,
                 transfer=args.transfer,
+                peers=args.peers,
             )
         return None
     overrides = args.overrides + _shortcut_overrides(args)

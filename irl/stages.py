@@ -9,7 +9,7 @@ statements, which the layering test sees. This module sits above ``irl.pipeline`
 neither imports it.
 """
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -285,15 +285,16 @@ def stage_files(stage: Stage, config: Config, paths: RunPaths, method: str | Non
     return StageFiles(tuple(dict.fromkeys(inputs)), outputs)
 
 
-def sweep_parts(methods: list[str], transfer: bool = False) -> list[list[str]]:
+def sweep_parts(methods: list[str], extras: Sequence[str] = ()) -> list[list[str]]:
     """A seed's pipeline as groups of Ray tasks, each group after the one before: the stages before the
     per-method stage in one task; that stage as one task per method (in parallel); the rest in one (with
-    ``transfer``, the transfer stage before the report, which shows it)."""
+    ``extras``, stages outside the pipeline such as transfer and peers, before the report, which shows
+    them)."""
     split = next(i for i, stage in enumerate(PIPELINE) if stage.per_method)
     per_method = PIPELINE[split].name
     rest = [stage.name for stage in PIPELINE[split:]]
-    if transfer:
-        rest.insert(rest.index("report"), "transfer")
+    for extra in extras:
+        rest.insert(rest.index("report"), extra)
     return [
         [stage.name for stage in PIPELINE[:split]],
         [f"{per_method}:{m}" for m in methods],

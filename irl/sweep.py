@@ -25,7 +25,12 @@ from irl.config import load_config
 from irl.grid import Cell, cell_dir, check_cells, grid_cells
 from irl.maths.stats import describe_over_seeds
 from irl.pipeline.freshness import Log
-from irl.pipeline.records import load_evaluation, load_expert_metrics, load_transfer_results
+from irl.pipeline.records import (
+    load_evaluation,
+    load_expert_metrics,
+    load_peer_results,
+    load_transfer_results,
+)
 from irl.pipeline.rundir import SCRATCH, RunPaths, transfer_agent_name
 from irl.pipeline.schemas import Scores, TransferResults
 from irl.runner import adopt_stage, load_run, prepare_run, run_stage, stage_status
@@ -41,6 +46,8 @@ CONNECT_TIMEOUT_S = 5.0
 Job = tuple[Cell, int]
 #: The policies compared over seeds (an apprentice only as its method's closest or in its mixture).
 SWEPT_KINDS = ("expert", "random", "task-only", "bc", "replay", "mixture", "closest")
+#: The stages outside the pipeline that a sweep runs on request.
+OUTSIDE = ("transfer", "peers")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -57,10 +64,16 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def seed_overrides(overrides: Sequence[str], seed: int, transfer: bool = False) -> list[str]:
+def seed_overrides(overrides: Sequence[str], seed: int, extras: Sequence[str] = ()) -> list[str]:
     """The seed's config: the sweep's, with its own root seed and one rollout worker per task; with
-    ``transfer`` the transfer agents' root seed too, so each seed's agents learn from seeds of their own."""
-    return [*overrides, f"run.seed={seed}", "compute.workers=1", *([f"transfer.seed={seed}"] * transfer)]
+    ``extras`` (``transfer``, ``peers``) their agents' root seed too, so each seed's agents learn from
+    seeds of their own."""
+    return [
+        *overrides,
+        f"run.seed={seed}",
+        "compute.workers=1",
+        *(f"{extra}.seed={seed}" for extra in extras),
+    ]
 
 
 def seed_dir(run_dir: Path, seed: int) -> Path:
@@ -115,9 +128,9 @@ def run_seed_part(
     return result
 
 
-def _is_finished(config_path: Path, run_dir: Path, overrides: list[str], transfer: bool = False) -> bool:
-    """Every pipeline stage of the seed (and with ``transfer`` its transfer stage) is up to date and its
-    last task succeeded (read, not written)."""
+def _is_finished(config_path: Path, run_dir: Path, overrides: list[str], extras: Sequence[str] = ()) -> bool:
+    """Every pipeline stage of the seed (and those of ``extras``, outside the pipeline) is up to date and
+    its last task succeeded (read, not written)."""
     record = run_dir / SEED_RESULT
     if not record.is_file():
         return False
@@ -126,8 +139,8 @@ def _is_finished(config_path: Path, run_dir: Path, overrides: list[str], transfe
         done = read_json(record, "seed result", "sweep").get("status") == "done"
     except UserError:
         return False  # the task will meet the same problem and report it
-    states = stage_status(config, paths, pipeline_only=not transfer)
-    kept = {name: state for name, state in states.items() if name != "peers"}  # not a sweep's stage
+    states = stage_status(config, paths, pipeline_only=not extras)
+    kept = {name: state for name, state in states.items() if name not in OUTSIDE or name in extras}
     return done and all(state == "up to date" for state in kept.values())
 
 
@@ -190,10 +203,12 @@ def run_sweep(
     task: Callable[..., dict[str, Any]] = run_seed_part,
     num_cpus: int | None = None,
     transfer: bool = False,
+    peers: bool = False,
 ) -> dict[str, Any]:
     """Run the pipeline of every unfinished seed (of every cell of ``grid``) on Ray, then write the
     sweep's summary and report. With ``transfer`` each seed also runs ``irl transfer`` (its agents' root
-    seed the seed's own) and the summary holds its agents over seeds.
+    seed the seed's own) and the summary holds its agents over seeds; with ``peers`` ``irl peers`` the
+    same way, its methods (at their last budget) among the seed's policies.
 
     ``task`` is the function each Ray task runs (:func:`run_seed_part`; tests wrap it to stop at a
     known point); ``num_cpus`` sizes a local cluster (default: the machine's cores).
@@ -201,12 +216,13 @@ def run_sweep(
     cells = grid_cells(grid or {})
     check_cells(config_path, overrides, cells)  # a config error: once, before any task
     methods = load_config(config_path, list(overrides)).irl.methods
+    extras = [name for name, wanted in (("transfer", transfer), ("peers", peers)) if wanted]
     jobs = {
-        (cell, s): seed_overrides([*overrides, *cell.overrides], s, transfer) for cell in cells for s in seeds
+        (cell, s): seed_overrides([*overrides, *cell.overrides], s, extras) for cell in cells for s in seeds
     }
     folder = {(cell, s): seed_dir(cell_dir(run_dir, cell), s) for cell, s in jobs}
     pending = [
-        job for job, extra in jobs.items() if not _is_finished(config_path, folder[job], extra, transfer)
+        job for job, extra in jobs.items() if not _is_finished(config_path, folder[job], extra, extras)
     ]
     for cell, seed in [job for job in jobs if job not in pending]:
         log(f"sweep: {_label(cell, seed)} is up to date")
@@ -215,7 +231,7 @@ def run_sweep(
         start = time.perf_counter()
         with ray_cluster(address, num_cpus) as ray:
             part = ray.remote(num_cpus=1, max_retries=0)(task)
-            parts = sweep_parts(list(methods), transfer)
+            parts = sweep_parts(list(methods), extras)
             waiting = _submit(part, str(config_path.resolve()), parts, cells, jobs, folder, pending)
             log(f"sweep: {len(pending)} seed(s) submitted to Ray ({ray.cluster_resources().get('CPU')} CPUs)")
             results = _collect(ray, waiting, folder, log)
@@ -336,6 +352,11 @@ def _seed_record(folder: Path, result: dict[str, Any] | None) -> dict[str, Any]:
     transfer = load_transfer_results(paths)
     if transfer is not None:
         record["transfer"] = _transfer_scores(transfer)
+    peers = load_peer_results(paths)
+    if peers is not None:  # each adversarial learner as it ended (its last budget), beside BC and the IRL
+        last = {agent.method: agent for agent in sorted(peers.agents, key=lambda a: a.budget or 0)}
+        for method, entry in last.items():
+            record["policies"] |= scores_by_goals(method, entry)
     return record
 
 

@@ -200,3 +200,34 @@ def test_the_curve_sentence_says_where_intervals_part_and_names_no_metric_the_ru
         "(breaks the style less often) at demos.episodes = 2; worse than BC (breaks the style more often) "
         "at demos.episodes = 100."  # the verdicts in the order they first hold along the axis
     )
+
+
+def test_the_curve_sentences_read_each_adversarial_peer_against_bc_and_each_irl_output():
+    from irl.report.sweep_report import curve_finding, peers_finding
+
+    def cell(n, bc, mixture, gail):
+        policies = {
+            "bc": {"success_rate": _stats(*bc)},
+            "max-margin/mixture": {"success_rate": _stats(*mixture)},
+            "gail-her": {"success_rate": _stats(*gail)},
+        }
+        return {"values": {"demos.episodes": n}, "policies": policies}
+
+    summary = {
+        "grid": {"demos.episodes": ["2", "100"]},
+        "cells": {
+            "demos.episodes=2": cell(2, (0.0, 0.1), (0.9, 1.0), (0.2, 0.4)),
+            "demos.episodes=100": cell(100, (0.9, 1.0), (0.95, 1.0), (0.9, 1.0)),
+        },
+    }
+    assert curve_finding(summary).endswith(
+        "gail-her is above BC at demos.episodes = 2; not apart from BC at demos.episodes = 100."
+    )
+    assert peers_finding(summary) == (
+        "Against the adversarial peers, in true success: max-margin/mixture is above gail-her at "
+        "demos.episodes = 2; not apart from gail-her at demos.episodes = 100."
+    )
+    assert peers_finding(summary, "violation_rate") == ""  # no style
+    for c in summary["cells"].values():
+        del c["policies"]["gail-her"]
+    assert peers_finding(summary) == ""  # a sweep without --peers

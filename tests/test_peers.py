@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 import sys
+import tomllib
 
 import numpy as np
 import pytest
@@ -283,3 +284,30 @@ def test_same_learner_peers_on_the_smoke_run(capsys, tmp_path, smoke_config):
     report = (run / "report" / "report.md").read_text()
     assert "| GAIL (same learner) |" in report and "| AIRL (same learner) |" in report
     assert "| true reward -> the apprentices' learner (same-learner yardstick) |" in report
+
+
+@pytest.mark.peers
+@pytest.mark.slow
+def test_a_sweep_with_peers_reads_them_over_seeds_beside_bc_and_the_irl(capsys, tmp_path, smoke_config):
+    """`irl sweep --peers`: each seed of each cell also runs `irl peers`; its methods are policies of the
+    summary, and the curve's sentences read them against BC and against each IRL output."""
+    run = tmp_path / "sweep"
+    args = ["sweep", "--config", str(smoke_config), "--run-dir", str(run), "--seeds", "1", "--peers"]
+    args += ["--grid", "demos.episodes=4,8"]
+    for setting in ("methods=['gail-her']", "her_timesteps=300", "her_round=150", "her_disc_updates=2"):
+        args += ["--set", f"peers.{setting}"]
+    assert main(args) == 0
+    summary = json.loads((run / "sweep" / "summary.json").read_text())
+    for cell in summary["cells"].values():
+        assert cell["finished"] == 1, cell["failed"]
+        for name in ("gail-her", "true-reward-her"):
+            assert cell["policies"][name]["success_rate"]["n"] == 1
+    for folder in run.glob("grid/*/seeds/*"):  # each seed's adversarial learners seeded by the seed
+        assert (folder / "peers" / "results.json").is_file()
+        config = tomllib.loads((folder / "config.toml").read_text())
+        assert config["peers"]["seed"] == int(folder.name)
+    report = (run / "sweep" / "report" / "index.html").read_text()
+    assert "Against the adversarial peers" in report
+    capsys.readouterr()
+    assert main(args) == 0
+    assert capsys.readouterr().err.count("is up to date") == 2

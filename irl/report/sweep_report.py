@@ -218,9 +218,18 @@ def _curve_axis(summary: dict[str, Any]) -> tuple[str, list[str], list[float]] |
     return key, order, [float(values[name]) for name in order]
 
 
+#: The adversarial learners a curve draws beside them (after `irl sweep --peers`), each as it ended.
+PEER_POLICIES = ("gail-her", "airl-her", "gail", "airl")
+
+
 def _curve_names(summary: dict[str, Any]) -> list[str]:
     names = {n for cell in summary["cells"].values() for n in cell["policies"]}
-    return [n for n in sorted(names) if n in CURVE_POLICIES or n.endswith(CURVE_POLICIES[2:])]
+    drawn = [n for n in sorted(names) if n in CURVE_POLICIES or n.endswith(CURVE_POLICIES[2:])]
+    return drawn + [n for n in PEER_POLICIES if n in names]
+
+
+def _irl_outputs(summary: dict[str, Any]) -> list[str]:
+    return [n for n in _curve_names(summary) if n.endswith(CURVE_POLICIES[2:])]
 
 
 def _iqm_band(stats: dict[str, Any] | None) -> tuple[float, float, float]:
@@ -325,29 +334,50 @@ def goal_findings(policies: dict[str, Any]) -> list[str]:
     return sentences
 
 
-def curve_finding(summary: dict[str, Any], metric: str = "success_rate") -> str:
-    """Where BC and each method's mixture differ (IQM intervals apart) along the grid, and where not."""
-    axis = _curve_axis(summary)
-    if axis is None:
-        return ""
-    key, order, _ = axis
+def _along_axis(summary: dict[str, Any], metric: str, name: str, other: str, than: str) -> str:
+    """Where ``name``'s IQM interval of ``metric`` lies against ``other``'s, cell by cell along the axis:
+    "above BC at N = 1, 2; not apart from BC at N = 100"."""
+    key, order, _ = _curve_axis(summary) or ("", [], [])
     cells = summary["cells"]
-    if not any(_metrics(cell).get(metric) for cell in cells.values()):
-        return ""  # no such metric here (a violation rate without a style)
-    label = METRICS[metric]
-    words = {sign: verdict.format("BC") for sign, verdict in VERDICTS[metric].items()}
-    parts = []
-    for name in [n for n in _curve_names(summary) if n.endswith(CURVE_POLICIES[2:])]:
-        verdicts: dict[str, list[str]] = {}  # in the order they first hold along the axis
-        for cell in order:
-            policies = cells[cell]["policies"]
-            sign = _apart(policies.get(name, {}).get(metric), policies.get("bc", {}).get(metric))
-            verdicts.setdefault(words[sign], []).append(str(cells[cell]["values"][key]))
-        said = "; ".join(f"{v} at {key} = {', '.join(at)}" for v, at in verdicts.items())
-        parts.append(f"{name} is {said}")
+    verdicts: dict[str, list[str]] = {}  # in the order they first hold along the axis
+    for cell in order:
+        policies = cells[cell]["policies"]
+        sign = _apart(policies.get(name, {}).get(metric), policies.get(other, {}).get(metric))
+        verdicts.setdefault(VERDICTS[metric][sign].format(than), []).append(str(cells[cell]["values"][key]))
+    return "; ".join(f"{v} at {key} = {', '.join(at)}" for v, at in verdicts.items())
+
+
+def curve_finding(summary: dict[str, Any], metric: str = "success_rate") -> str:
+    """Where BC and each method's mixture (and each adversarial peer) differ (IQM intervals apart) along
+    the grid, and where not."""
+    axis = _curve_axis(summary)
+    if axis is None or not any(_metrics(cell).get(metric) for cell in summary["cells"].values()):
+        return ""  # no curve, or no such metric here (a violation rate without a style)
+    peers = [n for n in _curve_names(summary) if n in PEER_POLICIES]
+    parts = [
+        f"{name} is {_along_axis(summary, metric, name, 'bc', 'BC')}"
+        for name in _irl_outputs(summary) + peers
+    ]
     if not parts:
         return ""
-    return f"In {label} (IQM over seeds, 95% bootstrap intervals): " + "; ".join(parts) + "."
+    return f"In {METRICS[metric]} (IQM over seeds, 95% bootstrap intervals): " + "; ".join(parts) + "."
+
+
+def peers_finding(summary: dict[str, Any], metric: str = "success_rate") -> str:
+    """Where each IRL output lies against each adversarial peer (IQM intervals apart or not), along the
+    grid; "" without a curve or a peer."""
+    axis = _curve_axis(summary)
+    if axis is None or not any(_metrics(cell).get(metric) for cell in summary["cells"].values()):
+        return ""
+    peers = [n for n in _curve_names(summary) if n in PEER_POLICIES]
+    parts = [
+        f"{name} is {_along_axis(summary, metric, name, peer, peer)}"
+        for peer in peers
+        for name in _irl_outputs(summary)
+    ]
+    if not parts:
+        return ""
+    return f"Against the adversarial peers, in {METRICS[metric]}: " + "; ".join(parts) + "."
 
 
 def _curve_table(summary: dict[str, Any], metric: str) -> str:
@@ -389,9 +419,9 @@ def write_grid_report(summary: dict[str, Any], out: Path) -> None:
     if _curve_axis(summary) is not None:
         plot_curve(summary, out / "curve.png")
         image = base64.b64encode((out / "curve.png").read_bytes()).decode()
-        finding = " ".join(
-            filter(None, (curve_finding(summary, m) for m in ("success_rate", "violation_rate")))
-        )
+        metrics = ("success_rate", "violation_rate")
+        findings = [curve_finding(summary, m) for m in metrics] + [peers_finding(summary, m) for m in metrics]
+        finding = " ".join(filter(None, findings))
         curve = f"<p><b>{esc(finding)}</b></p><img alt='curve' src='data:image/png;base64,{image}'>"
     tables = "".join(
         f"<h3>{esc(METRICS[m])}, IQM over seeds (95% CI)</h3>{_curve_table(summary, m)}"
