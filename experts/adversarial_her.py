@@ -23,8 +23,10 @@ reward instead, through the same ``compute_reward`` that HER relabels every lear
 """
 
 import dataclasses
+import pickle
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -33,6 +35,7 @@ from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
+from common.errors import UserError, first_line
 from experts.adversarial import require_imitation
 from experts.envs import EnvSettings
 from experts.episodes import Episodes
@@ -138,6 +141,22 @@ class Discriminator:
 
     def state_dict(self) -> dict[str, Any]:
         return self.net.state_dict()
+
+    @classmethod
+    def load(cls, path: Path, method: str, feature_map: FeatureMap, gamma: float) -> "Discriminator":
+        """The discriminator whose state :meth:`state_dict` saved at ``path``; a missing or unreadable
+        file is a :class:`UserError`."""
+        import torch
+
+        disc = cls(method, feature_map, gamma, seed=0)
+        try:
+            disc.net.load_state_dict(torch.load(path, weights_only=True))
+        except (OSError, RuntimeError, ValueError, EOFError, pickle.UnpicklingError) as exc:
+            raise UserError(
+                f"cannot read the {method} discriminator {path} ({first_line(exc)}); "
+                "rerun `irl peers --force`"
+            ) from None
+        return disc
 
 
 @dataclass(frozen=True)

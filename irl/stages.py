@@ -230,7 +230,10 @@ STAGES: tuple[Stage, ...] = (
         outputs=lambda config, paths: (paths.transfer_results,),
         target="transfer/results.json",
         needs=("expert", "task-only", "bc", "features", "learn"),  # a start_box scores the run's policies
-        extra_inputs=lambda config, paths: tuple(Path(p) for p in [config.transfer.fine_tune_from] if p),
+        # the agent to fine-tune, and AIRL's reward once `irl peers` has made it (its agent is one more)
+        extra_inputs=lambda config, paths: tuple(
+            Path(p) for p in [config.transfer.fine_tune_from, paths.airl_discriminator()] if p
+        ),
         in_pipeline=False,
     ),
     Stage(

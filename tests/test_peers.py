@@ -225,9 +225,11 @@ def _scripted_demos(episodes: int):
 
 @pytest.mark.peers
 @pytest.mark.parametrize("method", SAME_LEARNER_METHODS)
-def test_her_relabels_with_the_discriminators_reward(method):
+def test_her_relabels_with_the_discriminators_reward(tmp_path, method):
     """A few hundred steps of each same-learner method: every transition the learner is trained on,
     relabelled by HER or not, carries the discriminator's current reward, not the task's."""
+    import torch
+
     from experts.adversarial_her import SameLearnerSettings, train_same_learner
     from experts.training import AgentSettings
     from features import get_feature_map
@@ -253,6 +255,9 @@ def test_her_relabels_with_the_discriminators_reward(method):
         )
         disc.update((phi[:64], phi_next[:64]), (phi[:64], phi_next[:64]))
     assert np.ptp(disc.reward(achieved, desired)) > 0  # a reward that tells states apart
+    torch.save(disc.state_dict(), tmp_path / "discriminator.pt")
+    kept = adversarial_her.Discriminator.load(tmp_path / "discriminator.pt", method, feature_map, 0.95)
+    np.testing.assert_array_equal(kept.reward(achieved, desired), disc.reward(achieved, desired))
 
 
 @pytest.mark.peers
@@ -284,6 +289,15 @@ def test_same_learner_peers_on_the_smoke_run(capsys, tmp_path, smoke_config):
     report = (run / "report" / "report.md").read_text()
     assert "| GAIL (same learner) |" in report and "| AIRL (same learner) |" in report
     assert "| true reward -> the apprentices' learner (same-learner yardstick) |" in report
+    # AIRL's reward trains one more transfer agent; the stage reruns once it appears
+    assert main(["transfer", "--run-dir", str(run), "--set", "transfer.envs=['PandaReach-v3']"]) == 0
+    transferred = json.loads((run / "transfer" / "results.json").read_text())["agents"]
+    assert [a["method"] for a in transferred] == ["max-margin", "projection", "airl-her", "true-reward"]
+    assert transferred[2].get("w") is None and transferred[2]["success_rate"] >= 0.0
+    (run / "peers" / "airl-her" / "budget_300" / "discriminator.pt").write_bytes(b"not a state dict")
+    capsys.readouterr()
+    assert main(["transfer", "--run-dir", str(run)]) == 2
+    assert "rerun `irl peers --force`" in _one_line_error(capsys.readouterr().err)
 
 
 @pytest.mark.peers

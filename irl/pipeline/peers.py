@@ -44,14 +44,19 @@ from irl.pipeline.evaluate import policy_scores
 from irl.pipeline.freshness import Log
 from irl.pipeline.job import StageJob
 from irl.pipeline.records import load_expert_features
-from irl.pipeline.rundir import SAME_LEARNER_YARDSTICK, TRUE_REWARD_AGENT, RunPaths
+from irl.pipeline.rundir import (
+    DISCRIMINATOR,
+    SAME_LEARNER_YARDSTICK,
+    TRUE_REWARD_AGENT,
+    RunPaths,
+    budget_folder,
+)
 from irl.pipeline.schemas import PeerResults, Scores, scores_from
 from irl.pipeline.wiring import agent_settings, env_settings, feature_map_of, rollout_runner, true_weights
 
 GENERATOR = "generator.zip"
 AIRL_REWARD = "airl_reward.pt"
 MODEL = "model.zip"  # a same-learner agent
-DISCRIMINATOR = "discriminator.pt"  # its discriminator's state (imitation's reward network)
 #: The agents that train on [apprentice]'s learner, not on imitation's generator.
 ON_THE_APPRENTICES_LEARNER = (*SAME_LEARNER_METHODS, SAME_LEARNER_YARDSTICK)
 YARDSTICKS = (TRUE_REWARD_AGENT, SAME_LEARNER_YARDSTICK)
@@ -77,10 +82,6 @@ def _key(config: Config, paths: RunPaths, method: str) -> str:
     return content_key(record)
 
 
-def _budget_folder(budget: int) -> str:
-    return f"budget_{budget}"
-
-
 def _score_kept(
     config: Config,
     staging: Path,
@@ -92,7 +93,7 @@ def _score_kept(
 ) -> Scores:
     """The generator ``method`` kept at one budget (``record``), scored on the evaluation seeds."""
     seeds = episode_seeds(Stream.EVALUATION, config.run.seed, config.evaluate.episodes)
-    kept = staging / _budget_folder(record["budget"])
+    kept = staging / budget_folder(record["budget"])
     policy = Saved(kept / MODEL) if method in ON_THE_APPRENTICES_LEARNER else Generator(kept / GENERATOR)
     entry = policy_scores(
         config,
@@ -123,7 +124,7 @@ def _train_imitation(config: Config, method: str, demos: Episodes, staging: Path
     settings = PeerSettings(method, budgets, config.features.gamma, seed, config.peers.generator)
 
     def keep(budget: int, generator: Any, reward_net: Any) -> None:
-        kept = staging / _budget_folder(budget)
+        kept = staging / budget_folder(budget)
         kept.mkdir()
         generator.save(kept / GENERATOR)
         if method == "airl":
@@ -152,7 +153,7 @@ def _train_on_the_apprentices_learner(
     env = dataclasses.replace(
         env_settings(config, Stream.PEERS_TRAIN, seed), goal_ok=config.demo_goal_filter()
     )
-    kept = staging / _budget_folder(cfg.her_timesteps)
+    kept = staging / budget_folder(cfg.her_timesteps)
     kept.mkdir()
     if method == SAME_LEARNER_YARDSTICK:
         reward = LinearReward.for_apprentice(feature_map_of(config), true_weights(config)[0])

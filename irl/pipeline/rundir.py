@@ -16,10 +16,19 @@ TRUE_REWARD_AGENT = "true-reward"
 #: The yardstick of the same-learner adversarial methods (``peers/<name>/``): [apprentice]'s learner on the
 #: true reward, for as many env steps as they take.
 SAME_LEARNER_YARDSTICK = "true-reward-her"
+#: The same-learner AIRL, whose discriminator's g is a state-only reward that ``irl transfer`` trains on.
+AIRL_SAME_LEARNER = "airl-her"
+#: A same-learner method's discriminator (imitation's reward network's state), beside its model.
+DISCRIMINATOR = "discriminator.pt"
 #: The transfer agent trained on an env's own task reward, the start of every fine-tune there.
 TASK_ONLY_AGENT = "task-only"
 #: Where a transfer agent starts: from scratch, or from its env's task-only agent (a fine-tune).
 SCRATCH, FINE_TUNED = "scratch", "task-only"
+
+
+def budget_folder(budget: int | str) -> str:
+    """The folder of ``peers/<method>/`` that holds what it had learned after ``budget`` env steps."""
+    return f"budget_{budget}"
 
 
 def transfer_agent_name(method: str, start: str = SCRATCH) -> str:
@@ -92,6 +101,11 @@ class RunPaths:
 
     def peer(self, method: str) -> Path:
         return self.peers_dir / method
+
+    def airl_discriminator(self) -> Path | None:
+        """The discriminator the same-learner AIRL kept (None before `irl peers` trained it)."""
+        kept = sorted(self.peer(AIRL_SAME_LEARNER).glob(f"{budget_folder('*')}/{DISCRIMINATOR}"))
+        return kept[-1] if kept else None
 
     @property
     def peers_results(self) -> Path:

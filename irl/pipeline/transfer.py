@@ -30,6 +30,11 @@ The yardstick. Beside the methods' agents, each env gets one more trained the sa
 reward over the same map (the task's sparse reward, plus the style's cost in a style run: r* = w* . phi
 + c, unit-normalised like every w here). What a recovered reward is worth is read against it: a fresh
 agent that fails where the true reward's agent also fails shows the learner's limit, not the reward's.
+
+AIRL's reward. Where ``irl peers`` has trained the same-learner AIRL (``airl-her``), its discriminator's
+state-only reward g(phi(s')) (see :mod:`experts.adversarial_her`) trains one more agent in each env, as a
+recovered reward does (``airl-her``; it needs imitation, ``make install-peers``): a reward an
+adversarial method recovered, read against the same yardstick.
 """
 
 import dataclasses
@@ -37,6 +42,7 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -58,6 +64,7 @@ from irl.pipeline.freshness import Log
 from irl.pipeline.history import load_history, transfer_weights
 from irl.pipeline.job import StageJob
 from irl.pipeline.rundir import (
+    AIRL_SAME_LEARNER,
     FINE_TUNED,
     SCRATCH,
     TASK_ONLY_AGENT,
@@ -76,6 +83,9 @@ from irl.pipeline.wiring import (
     true_weights,
 )
 
+if TYPE_CHECKING:
+    from experts.envs import RewardFn
+
 #: [transfer] keys added after the first agents were kept, with the values those agents were made with:
 #: a key at that value is left out of the agent's digest, so those agents stay reusable.
 _LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": [], "net_arch": [], "gradient_steps": -1}
@@ -89,9 +99,10 @@ _LOOP_ONLY_APPRENTICE_KEYS = ("demo_episodes",)
 class _Agent:
     """One agent the stage trains in an env: on which reward, from what."""
 
-    method: str  # an IRL method, the yardstick (TRUE_REWARD_AGENT) or TASK_ONLY_AGENT
-    w: np.ndarray | None  # None: the env's own task reward (the task-only agent)
+    method: str  # an IRL method, AIRL_SAME_LEARNER, the yardstick (TRUE_REWARD_AGENT) or TASK_ONLY_AGENT
+    w: np.ndarray | None  # None: the env's own task reward (the task-only agent), or the discriminator's
     start: str = SCRATCH
+    discriminator: Path | None = None  # AIRL_SAME_LEARNER's: its reward is this discriminator's g
 
     @property
     def name(self) -> str:
@@ -121,7 +132,7 @@ def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | Non
         "method": agent.method,
         "env_id": env_id,
         # [transfer] envs and reward only choose which agents there are
-        "w": "task reward" if agent.w is None else np.round(agent.w, 9).tolist(),
+        "w": _reward_key(agent),
         "config": {
             **{k: sections[k] for k in ("run", "style", "features")},
             "apprentice": apprentice,
@@ -134,6 +145,24 @@ def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | Non
     if agent.start != SCRATCH:
         record["fine_tuned_from"] = source_key  # the task-only agent it starts from, by its own key
     return content_key(record)
+
+
+def _reward_key(agent: _Agent) -> Any:
+    if agent.discriminator is not None:
+        return {"discriminator": file_digest(agent.discriminator)}
+    return "task reward" if agent.w is None else np.round(agent.w, 9).tolist()
+
+
+def _reward(config: Config, agent: _Agent) -> "RewardFn | None":
+    """What ``agent`` trains on: its w's reward, the AIRL discriminator's, or (None) the env's own."""
+    if agent.discriminator is not None:
+        from experts.adversarial_her import Discriminator
+
+        disc = Discriminator.load(
+            agent.discriminator, agent.method, feature_map_of(config), config.features.gamma
+        )
+        return disc.reward
+    return None if agent.w is None else LinearReward.for_apprentice(feature_map_of(config), agent.w)
 
 
 def _train_and_score(
@@ -155,10 +184,16 @@ def _train_and_score(
     if (done := finished_with_key(folder, key, "transfer metrics", "transfer --force")) is not None:
         log(f"transfer: {agent.name} in {env_id}: finished earlier; reused")
         return scores_from(done, str(folder / "metrics.json"))
-    reward = None if agent.w is None else LinearReward.for_apprentice(feature_map_of(config), agent.w)
+    reward = _reward(config, agent)
     settings = transfer_settings(config)
     seed = transfer_seed(cfg.seed, agent.name, env_id)
-    on = "the task reward" if reward is None else f"w = {np.round(reward.w, 3).tolist()}"
+    on = (
+        "the task reward"
+        if reward is None
+        else "AIRL's reward"
+        if agent.w is None
+        else f"w = {np.round(agent.w, 3).tolist()}"
+    )
     start_from = "from scratch" if source is None else "from the task-only agent"
     log(f"transfer: {agent.name} in {env_id}: {settings.learner}, {start_from} on {on}")
     start = time.perf_counter()
@@ -180,7 +215,7 @@ def _train_and_score(
             start=agent.start,
             env_id=env_id,
             seed=seed,
-            w=None if reward is None else reward.w.tolist(),
+            w=reward.w.tolist() if isinstance(reward, LinearReward) else None,
             **metrics,
             wall_s=round(time.perf_counter() - start, 3),
         )
@@ -308,7 +343,12 @@ def run_transfer(job: StageJob) -> None:
     rewards = {
         m: transfer_weights(load_history(paths.history(m), m), cfg.reward) for m in methods if cfg.recovered
     }
-    rewards[TRUE_REWARD_AGENT] = ([], true_weights(config)[0])  # the yardstick: w* of the true reward
+    trained = [_Agent(m, w) for m, (_, w) in rewards.items()]
+    if cfg.recovered and (airl := paths.airl_discriminator()) is not None:
+        trained.append(_Agent(AIRL_SAME_LEARNER, None, discriminator=airl))
+        _reward(config, trained[-1])  # an unreadable file stops here, before any training
+    trained.append(_Agent(TRUE_REWARD_AGENT, true_weights(config)[0]))  # the yardstick: w* of r*
+    indices = {m: i for m, (i, _) in rewards.items()}  # the apprentices each method's w is made from
     agents: list[Scores] = []
     as_they_are: dict[str, dict[str, Scores]] = {}
     for env_id in cfg.envs:  # one pool of rollout workers per env, for all its agents
@@ -316,10 +356,9 @@ def run_transfer(job: StageJob) -> None:
             if cfg.start_box and env_id not in JOINT_CONTROL_ENVS:  # where the run's policies can act
                 log(f"transfer: the run's policies as they are in {env_id}, starts drawn in the box")
                 as_they_are[env_id] = score_as_they_are(config, paths, runner, log)
-            fresh = rewards if cfg.fresh else {}  # fresh = false: the fine-tunes alone
-            for method, (indices, w) in fresh.items():
-                result = _train_and_score(config, paths, _Agent(method, w), runner, log)
-                agents.append(dataclasses.replace(result, from_apprentices=indices))
+            for agent in trained if cfg.fresh else []:  # fresh = false: the fine-tunes alone
+                result = _train_and_score(config, paths, agent, runner, log)
+                agents.append(dataclasses.replace(result, from_apprentices=indices.get(agent.method, [])))
             if not cfg.fine_tune:
                 continue
             if cfg.fine_tune_from:
@@ -327,9 +366,10 @@ def run_transfer(job: StageJob) -> None:
             else:
                 source = _train_and_score(config, paths, _Agent(TASK_ONLY_AGENT, None), runner, log)
             agents.append(dataclasses.replace(source, from_apprentices=[]))
-            for method, (indices, w) in rewards.items():
-                tuned = _train_and_score(config, paths, _Agent(method, w, FINE_TUNED), runner, log, source)
-                agents.append(dataclasses.replace(tuned, from_apprentices=indices))
+            for agent in trained:
+                tuning = dataclasses.replace(agent, start=FINE_TUNED)
+                tuned = _train_and_score(config, paths, tuning, runner, log, source)
+                agents.append(dataclasses.replace(tuned, from_apprentices=indices.get(agent.method, [])))
     results = TransferResults(
         envs=list(cfg.envs),
         timesteps=cfg.timesteps,
