@@ -35,10 +35,11 @@ from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-from common.errors import UserError, first_line
+from common.errors import NumericalError, UserError, first_line
 from experts.adversarial import require_imitation
 from experts.envs import EnvSettings
 from experts.episodes import Episodes
+from experts.learners import weights_finite
 from experts.training import AgentSettings, build_model, training_env
 from features import FeatureMap
 
@@ -219,6 +220,11 @@ def train_same_learner(
             losses.append(disc.update(_batch(rng, expert, size), _batch(rng, learner, size)))
     wall = time.perf_counter() - start
     vec_env.close()
+    if not weights_finite(model):
+        raise NumericalError(
+            f"{settings.method} training diverged (non-finite network weights); "
+            "lower apprentice.learning_rate"
+        )
     return (
         model,
         disc,
