@@ -215,27 +215,25 @@ def test_peers_on_the_smoke_run(capsys, tmp_path, smoke_config):
     assert "adversarial imitation on the same demonstrations" in report
 
 
-def _scripted_demos(episodes: int):
-    from experts.policies import Scripted
-    from experts.rollouts import RolloutRunner
-
-    with RolloutRunner("PandaReach-v3", 50) as runner:
-        return runner.run(Scripted(), np.arange(1000, 1000 + episodes))
-
-
 @pytest.mark.peers
 @pytest.mark.parametrize("method", SAME_LEARNER_METHODS)
-def test_her_relabels_with_the_discriminators_reward(tmp_path, method):
-    """A few hundred steps of each same-learner method: every transition the learner is trained on,
-    relabelled by HER or not, carries the discriminator's current reward, not the task's."""
+def test_her_relabels_with_the_discriminators_reward(tmp_path, smoke_config, smoke_features, method):
+    """A few hundred steps of each same-learner method with the smoke config's learner and demonstrations:
+    every transition the learner is trained on, relabelled by HER or not, carries the discriminator's
+    current reward, not the task's."""
+    import dataclasses
+
     import torch
 
     from experts.adversarial_her import SameLearnerSettings, train_same_learner
-    from experts.training import AgentSettings
-    from features import get_feature_map
+    from experts.demos import load_demos
+    from irl.config import load_config
+    from irl.pipeline.wiring import agent_settings, feature_map_of
 
-    feature_map, demos = get_feature_map("reach_rbf"), _scripted_demos(4)
-    agent = AgentSettings("td3", 400, 1e-3, 64, 0.05, 0.95, (16,), 2000, 100, "future", 4, "gaussian", 0.1)
+    config = load_config(smoke_config)
+    feature_map = feature_map_of(config)
+    demos = load_demos(smoke_features / "demos.npz", env_id="PandaReach-v3", horizon=50)
+    agent = dataclasses.replace(agent_settings(config.apprentice, config.features.gamma), timesteps=400)
     env = EnvSettings("PandaReach-v3", 50, Stream.PEERS_TRAIN, 3)
     model, disc, metrics = train_same_learner(
         SameLearnerSettings(method, 200, 3, 0), agent, env, demos, feature_map
