@@ -216,7 +216,8 @@ def run_sweep(
     cells = grid_cells(grid or {})
     check_cells(config_path, overrides, cells)  # a config error: once, before any task
     methods = load_config(config_path, list(overrides)).irl.methods
-    extras = [name for name, wanted in (("transfer", transfer), ("peers", peers)) if wanted]
+    # peers first: AIRL's reward, once made, is one more of the transfer stage's rewards
+    extras = [name for name, wanted in (("peers", peers), ("transfer", transfer)) if wanted]
     jobs = {
         (cell, s): seed_overrides([*overrides, *cell.overrides], s, extras) for cell in cells for s in seeds
     }

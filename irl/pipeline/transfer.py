@@ -187,13 +187,9 @@ def _train_and_score(
     reward = _reward(config, agent)
     settings = transfer_settings(config)
     seed = transfer_seed(cfg.seed, agent.name, env_id)
-    on = (
-        "the task reward"
-        if reward is None
-        else "AIRL's reward"
-        if agent.w is None
-        else f"w = {np.round(agent.w, 3).tolist()}"
-    )
+    on = "the task reward" if reward is None else "AIRL's reward"
+    if agent.w is not None:
+        on = f"w = {np.round(agent.w, 3).tolist()}"
     start_from = "from scratch" if source is None else "from the task-only agent"
     log(f"transfer: {agent.name} in {env_id}: {settings.learner}, {start_from} on {on}")
     start = time.perf_counter()
