@@ -34,7 +34,7 @@ from irl.pipeline.records import (
 from irl.pipeline.rundir import SCRATCH, RunPaths, transfer_agent_name
 from irl.pipeline.schemas import Scores, TransferResults
 from irl.runner import adopt_stage, load_run, prepare_run, run_stage, stage_status
-from irl.stages import sweep_parts
+from irl.stages import STAGES, sweep_parts
 
 #: What the task of one seed records in its run folder when it ends.
 SEED_RESULT = "sweep_seed.json"
@@ -46,8 +46,6 @@ CONNECT_TIMEOUT_S = 5.0
 Job = tuple[Cell, int]
 #: The policies compared over seeds (an apprentice only as its method's closest or in its mixture).
 SWEPT_KINDS = ("expert", "random", "task-only", "bc", "replay", "mixture", "closest")
-#: The stages outside the pipeline that a sweep runs on request.
-OUTSIDE = ("transfer", "peers")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -140,7 +138,8 @@ def _is_finished(config_path: Path, run_dir: Path, overrides: list[str], extras:
     except UserError:
         return False  # the task will meet the same problem and report it
     states = stage_status(config, paths, pipeline_only=not extras)
-    kept = {name: state for name, state in states.items() if name not in OUTSIDE or name in extras}
+    outside = {stage.name for stage in STAGES if not stage.in_pipeline}  # run only when asked for
+    kept = {name: state for name, state in states.items() if name not in outside or name in extras}
     return done and all(state == "up to date" for state in kept.values())
 
 
