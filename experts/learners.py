@@ -103,6 +103,58 @@ def _keep_compiled_updates(jax: Any) -> None:
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
+class _NumpyActing:
+    """sbx TD3 choosing its training actions with numpy instead of a jitted call.
+
+    SB3's loop asks for one action per env step; for these small networks JAX's dispatch and the copy
+    back cost more than the arithmetic (0.4 ms of about 3 ms per env step, `irl bench`'s profile). The
+    actor's weights are copied to numpy once after each update. The action is sbx's: the same layers,
+    tanh, then the action box; it agrees with sbx's jitted actor to float32 rounding.
+    """
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:
+        policy = self.policy  # type: ignore[attr-defined]
+        flat, vectorized = policy.prepare_obs(observation)
+        actions = np.clip(self._numpy_actor()(flat), -1.0, 1.0).reshape((-1, *policy.action_space.shape))
+        actions = policy.unscale_action(actions)
+        return (actions if vectorized else actions.squeeze(axis=0)), state
+
+    def _numpy_actor(self) -> Any:
+        actor_state = self.policy.actor_state  # type: ignore[attr-defined]
+        cached = getattr(self, "_numpy_cache", None)
+        if cached is None or cached[0] is not actor_state:  # each update makes a new train state
+            cached = (actor_state, _numpy_mlp(actor_state.params))
+            self._numpy_cache = cached
+        return cached[1]
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_numpy_cache"]  # type: ignore[misc]
+
+
+def _numpy_mlp(params: Any) -> Any:
+    """sbx's TD3 actor (Dense and ReLU layers, then Dense and tanh) as a numpy function."""
+    dense = params["params"]
+    layers = [
+        (np.asarray(dense[f"Dense_{i}"]["kernel"]), np.asarray(dense[f"Dense_{i}"]["bias"]))
+        for i in range(len(dense))
+    ]
+
+    def actor(x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float32)
+        for kernel, bias in layers[:-1]:
+            x = np.maximum(x @ kernel + bias, 0.0)
+        kernel, bias = layers[-1]
+        return np.tanh(x @ kernel + bias)
+
+    return actor
+
+
 def sbx_classes() -> dict[str, type[OffPolicyAlgorithm]]:
     """sbx's learners with the project's warm-up rule, built on first use (importing JAX takes seconds)."""
     global _SBX_CLASSES
@@ -114,7 +166,7 @@ def sbx_classes() -> dict[str, type[OffPolicyAlgorithm]]:
         _keep_compiled_updates(jax)
 
         _SBX_CLASSES = {
-            name: type(f"_Sbx{cls.__name__}", (_PolicyWarmup, cls), {"__module__": __name__})
+            name: type(f"_Sbx{cls.__name__}", (*_mixins(name), cls), {"__module__": __name__})
             for name, cls in {
                 "td3": sbx.TD3,
                 "sac": sbx.SAC,
@@ -127,6 +179,11 @@ def sbx_classes() -> dict[str, type[OffPolicyAlgorithm]]:
 
 
 _SBX_CLASSES: dict[str, type[OffPolicyAlgorithm]] | None = None
+
+
+def _mixins(algo: str) -> tuple[type, ...]:
+    # TD3's actor is deterministic and of one known shape; the others sample from a distribution in JAX.
+    return (_PolicyWarmup, _NumpyActing) if algo == "td3" else (_PolicyWarmup,)
 
 
 def learner_class(backend: str, algo: str) -> type[OffPolicyAlgorithm]:

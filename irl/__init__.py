@@ -6,5 +6,10 @@
 - :mod:`irl.report`: tables and figures (the only user of matplotlib);
 - :mod:`irl.cli`, :mod:`irl.config`, :mod:`irl.bench`: the command line, its configuration, benchmarks.
 
-This file imports nothing, so ``import irl.config`` costs no solver, simulator or plotting library.
+This file imports only :mod:`common.xla_logs` (which sets XLA's log level before cvxpy can load JAX), so
+``import irl.config`` costs no solver, simulator or plotting library.
 """
+
+from common.xla_logs import quiet_cached_loads
+
+quiet_cached_loads()

@@ -261,6 +261,26 @@ def test_an_sbx_learner_gives_the_same_numbers_for_the_same_seed_and_others_for_
     assert digests[0] == digests[1] != digests[2] and None not in digests
 
 
+def test_sbx_td3_chooses_its_training_actions_in_numpy_as_its_jitted_actor_does_after_every_update():
+    from sbx.common.policies import BaseJaxPolicy
+
+    model, _ = _apprentice(AgentSettings(algo="td3", **{**SBX, "timesteps": 200, "train_freq": 4}))
+    batch = {
+        "observation": np.linspace(-0.3, 0.3, 18, dtype=np.float32).reshape(3, 6),
+        "achieved_goal": np.zeros((3, 3), np.float32),
+        "desired_goal": np.full((3, 3), 0.1, np.float32),
+    }
+    one = {key: value[1] for key, value in batch.items()}
+    before = model.predict(batch)[0]
+    np.testing.assert_allclose(before, BaseJaxPolicy.predict(model.policy, batch)[0], atol=1e-6)
+    assert model.predict(one)[0].shape == model.action_space.shape
+    model.train(gradient_steps=20, batch_size=model.batch_size)  # new weights: the numpy copy follows
+    after = model.predict(batch)[0]
+    np.testing.assert_allclose(after, BaseJaxPolicy.predict(model.policy, batch)[0], atol=1e-6)
+    np.testing.assert_allclose(model.predict(one)[0], after[1], atol=1e-6)
+    assert np.abs(after - before).max() > 1e-4
+
+
 @pytest.mark.parametrize(
     ("train_freq", "gradient_steps", "named"),
     [(4, 8, "8 gradient steps every 4 env steps"), (1, 2, "2 gradient steps every env step")],
@@ -305,3 +325,19 @@ def test_an_sbx_model_acts_the_same_in_rollout_workers_as_in_this_process(tmp_pa
     np.testing.assert_allclose(ours.action, theirs.action, atol=1e-6)
     first = {k: getattr(ours, k)[:, 0] for k in ("observation", "achieved_goal", "desired_goal")}
     np.testing.assert_allclose(ours.action[:, 0], model.predict(first, deterministic=True)[0], atol=1e-6)
+
+
+@pytest.mark.parametrize(("given", "kept"), [(None, "3"), ("0", "0")])
+def test_xla_keeps_only_fatal_log_lines_unless_the_user_chose_a_level(given, kept):
+    import os
+    import subprocess
+    import sys
+
+    env = {key: value for key, value in os.environ.items() if key != "TF_CPP_MIN_LOG_LEVEL"}
+    env |= {"TF_CPP_MIN_LOG_LEVEL": given} if given else {}
+    # cvxpy imports JAX, whose jaxlib reads the level once, when it loads: it must be set before that.
+    code = (
+        "import irl.maths.mixture, os, sys; print('jax' in sys.modules, os.environ['TF_CPP_MIN_LOG_LEVEL'])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", kept]
