@@ -107,7 +107,7 @@ class _NumpyActing:
     """sbx TD3 choosing its training actions with numpy instead of a jitted call.
 
     SB3's loop asks for one action per env step; for these small networks JAX's dispatch and the copy
-    back cost more than the arithmetic (0.4 ms of about 3 ms per env step, `irl bench`'s profile). The
+    back cost more than the arithmetic (0.16 ms a call against numpy's 0.04 ms; docs/notebook.md). The
     actor's weights are copied to numpy once after each update. The action is sbx's: the same layers,
     tanh, then the action box; it agrees with sbx's jitted actor to float32 rounding.
     """

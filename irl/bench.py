@@ -62,10 +62,11 @@ class BenchSizes:
     check_episodes: int
     training_steps: int  # env steps of apprentice training timed after its buffer is filled
     gradient_steps: int  # gradient steps (and HER samples, and plain-torch updates) timed
+    learner_rounds: int = 1  # the learners' table times every learner in turn, this many times over
 
 
-FULL = BenchSizes(200, 1000, 10_000, 100, training_steps=2000, gradient_steps=1000)
-QUICK = BenchSizes(16, 100, 200, 8, training_steps=100, gradient_steps=20)
+FULL = BenchSizes(200, 1000, 10_000, 100, training_steps=2000, gradient_steps=1000, learner_rounds=3)
+QUICK = BenchSizes(16, 100, 200, 8, training_steps=100, gradient_steps=20, learner_rounds=2)
 
 
 def _raw_env_seconds(env_id: str, horizon: int, steps: int, seed: int) -> float:
@@ -191,43 +192,67 @@ def _learner_settings(
     )
 
 
-def _timed_training(settings: Any, config: Config, steps: int) -> tuple[OffPolicyAlgorithm, Any, float]:
-    """A model of ``settings``, its env (the caller closes it) and its env steps/s over ``steps`` steps
-    of training, timed after a warm-up that fills the buffer past ``learning_starts`` and runs (so
-    compiles) the update."""
+def _warmed_model(settings: Any, config: Config) -> tuple[OffPolicyAlgorithm, Any]:
+    """A model of ``settings`` and its env (the caller closes it), after a warm-up that fills the buffer
+    past ``learning_starts`` and runs (so compiles) the update."""
     run = config.run
     env = training_env(EnvSettings(run.env_id, run.horizon, Stream.APPRENTICE_TRAIN, 0))
     model = build_model(settings, env, seed=0)
     assert isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None
     model.learn(total_timesteps=settings.learning_starts + settings.batch_size)
+    return model, env
+
+
+def _steps_per_s(model: OffPolicyAlgorithm, steps: int) -> float:
+    """Env steps/s of ``steps`` more steps of training."""
     start = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
-    elapsed = time.perf_counter() - start
-    return model, env, steps / elapsed
+    return steps / (time.perf_counter() - start)
+
+
+def _timed_training(settings: Any, config: Config, steps: int) -> tuple[OffPolicyAlgorithm, Any, float]:
+    """A warmed model of ``settings``, its env (the caller closes it) and its env steps/s over ``steps``
+    steps of training."""
+    model, env = _warmed_model(settings, config)
+    return model, env, _steps_per_s(model, steps)
 
 
 def bench_learners(config: Config, sizes: BenchSizes, log: Log) -> list[dict[str, Any]]:
     """Training env steps/s of each learner with the apprentice's networks, batch and HER, side by side
-    in this process, each as a ratio to :data:`BASELINE_LEARNER` measured in the same run."""
+    in this process, each as a ratio to :data:`BASELINE_LEARNER`.
+
+    The learners are timed in turn, ``sizes.learner_rounds`` times over, and each ratio is the median
+    over rounds of the ratio to the baseline's time in the same round: a shared machine's load drifts
+    over minutes, which a single pass would read as one learner being faster than another.
+    """
     apprentice = config.apprentice
     own = (apprentice.backend, apprentice.algo, apprentice.train_freq, apprentice.gradient_steps)
     learners = [(*learner, -1) for learner in BENCH_LEARNERS]
     learners += [own] if own not in learners else []
-    rows = []
-    for backend, algo, train_freq, gradient_steps in learners:
-        settings = _learner_settings(config, backend, algo, train_freq, gradient_steps)
-        _, env, steps_per_s = _timed_training(settings, config, sizes.training_steps)
+    all_settings = [_learner_settings(config, *learner) for learner in learners]
+    warmed = [_warmed_model(settings, config) for settings in all_settings]
+    rates = np.array(
+        [
+            [_steps_per_s(model, sizes.training_steps) for model, _ in warmed]
+            for _ in range(sizes.learner_rounds)
+        ]
+    )
+    for _, env in warmed:
         env.close()
-        rows.append(
-            {
-                "learner": settings.learner,
-                "env_steps_per_s": steps_per_s,
-                "apprentice": own == (backend, algo, train_freq, gradient_steps),
-            }
+    ratios = np.median(rates / rates[:, :1], axis=0)
+    rows = [
+        {
+            "learner": settings.learner,
+            "env_steps_per_s": float(steps_per_s),
+            "of_baseline": float(ratio),
+            "rounds": sizes.learner_rounds,
+            "apprentice": learner == own,
+        }
+        for learner, settings, steps_per_s, ratio in zip(
+            learners, all_settings, np.median(rates, axis=0), ratios, strict=True
         )
-    baseline = rows[0]["env_steps_per_s"]
+    ]
     for row in rows:
-        row["of_baseline"] = row["env_steps_per_s"] / baseline
         log(
             f"bench learner {row['learner']}: {row['env_steps_per_s']:.0f} env steps/s, "
             f"{row['of_baseline']:.2f}x"

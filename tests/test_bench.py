@@ -26,7 +26,7 @@ def test_quick_bench_writes_every_section(tmp_path, capsys):
     learners = results["learners"]
     assert learners[0]["learner"] == "sb3 td3 + HER, every step" and learners[0]["of_baseline"] == 1.0
     assert "sbx td3 + HER, 4 gradient steps every 4 env steps" in {row["learner"] for row in learners}
-    assert all(row["env_steps_per_s"] > 0 for row in learners)
+    assert all(row["env_steps_per_s"] > 0 and row["rounds"] == 2 for row in learners)
     assert [e["algo"] for e in results["expert"]] == ["td3", "ddpg"]
     assert all(e["curve"] for e in results["expert"])
     assert {"from_scratch", "project"} <= set(results["irl"])
