@@ -278,6 +278,14 @@ def _submit(
     return waiting
 
 
+def ray_failure(exc: BaseException) -> str:
+    """One line for a seed whose task Ray could not finish (its worker died, or a part it waited on):
+    Ray's own message opens with the task's name and pid and ends with the cause, so the cause is kept."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    cause = lines[-1] if len(lines) > 1 else first_line(exc)
+    return f"{cause} (rerun the same sweep: finished stages are kept)"
+
+
 def _collect(
     ray: Any, waiting: dict[Any, tuple[Job, list[Any]]], folder: dict[Job, Path], log: Log
 ) -> dict[Job, dict[str, Any]]:
@@ -290,7 +298,7 @@ def _collect(
             result = ray.get(ready)
             result["wall_s"] = round(sum(r["wall_s"] for r in ray.get(earlier)) + result["wall_s"], 3)
         except ray.exceptions.RayError as exc:
-            result = {"status": "failed", "error": first_line(exc), "wall_s": 0.0}
+            result = {"status": "failed", "error": ray_failure(exc), "wall_s": 0.0}
         results[job] = result
         if folder[job].is_dir():
             write_json(folder[job] / SEED_RESULT, result)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from irl.cli import main
-from irl.sweep import parse_seeds
+from irl.sweep import parse_seeds, ray_failure
 from tests.conftest import CONFIGS, ROOT
 
 SMOKE = str(CONFIGS / "smoke.toml")
@@ -32,6 +32,17 @@ def test_a_seed_range_that_parses_to_nothing(tmp_path, capsys, text, message):
     assert main(["sweep", "--config", SMOKE, "--run-dir", str(tmp_path / "s"), "--seeds", text]) == 2
     assert message in _one_line_error(capsys.readouterr().err)
     assert not (tmp_path / "s").exists()
+
+
+def test_a_seed_that_ray_could_not_finish_reports_its_cause_on_one_line():
+    from ray.exceptions import RayTaskError, WorkerCrashedError
+
+    trace = 'Traceback (most recent call last):\n  File "stages.py", line 9, in run\nMemoryError: no room'
+    failed = RayTaskError("run_seed_part", trace, MemoryError("no room"), pid=7, ip="192.0.2.2")
+    assert str(failed).splitlines()[0].endswith("(pid=7, ip=192.0.2.2)")  # Ray's first line: no cause
+    assert ray_failure(failed) == "MemoryError: no room (rerun the same sweep: finished stages are kept)"
+    crashed = ray_failure(WorkerCrashedError())
+    assert crashed.startswith("The worker died unexpectedly") and "\n" not in crashed
 
 
 def test_seed_ranges_and_lists():
