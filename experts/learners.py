@@ -121,7 +121,7 @@ class _NumpyActing:
     ) -> tuple[np.ndarray, Any]:
         policy = self.policy  # type: ignore[attr-defined]
         flat, vectorized = policy.prepare_obs(observation)
-        actions = np.clip(self._numpy_actor()(flat), -1.0, 1.0).reshape((-1, *policy.action_space.shape))
+        actions = self._numpy_actor()(flat).reshape((-1, *policy.action_space.shape))  # tanh: in [-1, 1]
         actions = policy.unscale_action(actions)
         return (actions if vectorized else actions.squeeze(axis=0)), state
 

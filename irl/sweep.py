@@ -282,7 +282,7 @@ def ray_failure(exc: BaseException) -> str:
     """One line for a seed whose task Ray could not finish (its worker died, or a part it waited on):
     Ray's own message opens with the task's name and pid and ends with the cause, so the cause is kept."""
     lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-    cause = lines[-1] if len(lines) > 1 else first_line(exc)
+    cause = lines[-1] if lines else first_line(exc)
     return f"{cause} (rerun the same sweep: finished stages are kept)"
 
 
