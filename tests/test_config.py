@@ -29,6 +29,14 @@ def test_defaults_round_trip_through_toml(write_config):
             "sac, tqc); set apprentice.backend = 'sbx'",
         ),
         ("[apprentice]\nbackend = 'sbx'\n[transfer]\nalgo = 'ddpg'", "transfer.algo = 'ddpg' is not a"),
+        (
+            "[apprentice]\nbackend = 'sbx'\n[transfer]\njoint_algo = 'ddpg'",
+            "transfer.joint_algo = 'ddpg' is not",
+        ),
+        (
+            "[transfer]\njoint_algo = 'ppo'",
+            "transfer.joint_algo = 'ppo' is invalid; expected '' or one of td3",
+        ),
         ("[expert]\nbackend = 'sbx'\nalgo = 'ddpg'", "expert.algo = 'ddpg' is not a learner of expert."),
         ("[run]\nenv_id = 'CartPole-v1'", "run.env_id = 'CartPole-v1' is invalid"),
         ("[expert]\ntimesteps = 0", "expert.timesteps = 0 is invalid; expected an integer >= 1"),

@@ -151,3 +151,21 @@ def test_a_transferred_agent_is_kept_across_settings_only_the_loop_reads():
 
     assert key("apprentice.demo_episodes=0") == key("apprentice.demo_episodes=100")
     assert key("apprentice.net_arch=[32, 32]") != key()
+
+
+def test_joint_controls_own_learner_is_a_new_agent_there_only():
+    """[transfer] joint_ keys change the agents of joint control alone; set to the learner the other
+    keys give anyway, they change none."""
+    from irl.config import load_config
+    from irl.pipeline.transfer import _Agent, _agent_key
+
+    def key(env_id, *overrides):  # reach_avoid: algo tqc, net_arch [256, 256]; its joint_ keys unset here
+        unset = ["transfer.joint_net_arch=[]", "transfer.joint_gradient_steps=-1"]
+        config = load_config(CONFIGS / "reach_avoid.toml", [*unset, *overrides])
+        return _agent_key(config, _Agent("true-reward", np.array([1.0, 0.0])), env_id, None)
+
+    joints = "PandaReachJoints-v3"
+    assert key("PandaReach-v3", "transfer.joint_algo=sac") == key("PandaReach-v3")
+    assert key(joints, "transfer.joint_algo=sac") != key(joints)
+    assert key(joints, "transfer.joint_gradient_steps=16") != key(joints)
+    assert key(joints, "transfer.joint_algo=tqc", "transfer.joint_net_arch=[256, 256]") == key(joints)

@@ -274,27 +274,33 @@ def test_a_start_box_the_arm_cannot_reach_is_refused_before_any_training(smoke_r
 
 @pytest.mark.slow
 def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, tmp_path, capsys):
-    """[transfer] algo, net_arch, gradient_steps, joint_angles and start_box reach the agents; the
-    yardstick alone (recovered = false) needs no method's agent, and the same yardstick is reused once
-    the methods' agents join."""
+    """[transfer] algo, joint control's own learner (joint_algo, joint_net_arch, joint_gradient_steps),
+    joint_angles and start_box reach the agents; the yardstick alone (recovered = false) needs no
+    method's agent, and the same yardstick is reused once the methods' agents join."""
     from experts.training import load_model
 
     run = own_copy(smoke_run, tmp_path)
     box = "transfer.start_box=[[-0.08, -0.1, 0.12], [0.12, 0.1, 0.28]]"
     options = ["transfer.timesteps=120", 'transfer.envs=["PandaReach-v3", "PandaReachJoints-v3"]']
-    options += ["transfer.algo=tqc", "transfer.net_arch=[24, 8]", "transfer.gradient_steps=2"]
-    options += ["transfer.joint_angles=true", box]
+    options += ["transfer.algo=tqc", "transfer.joint_algo=sac", "transfer.joint_net_arch=[24, 8]"]
+    options += ["transfer.joint_gradient_steps=2", "transfer.joint_angles=true", box]
     sets = [part for option in options for part in ("--set", option)]
     assert main(["transfer", "--run-dir", str(run), *sets, "--set", "transfer.recovered=false"]) == 0
     results = json.loads((run / "transfer/results.json").read_text())
     assert (results["algo"], results["joint_angles"], len(results["start_box"])) == ("tqc", True, 2)
-    assert results["learner"] == "sb3 tqc + HER, 2 gradient steps every env step"
-    assert [a["method"] for a in results["agents"]] == ["true-reward"] * 2
-    assert {a["algo"] for a in results["agents"]} == {"tqc"}
+    assert results["learner"] == (
+        "PandaReach-v3: sb3 tqc + HER, every step; "
+        "PandaReachJoints-v3: sb3 sac + HER, 2 gradient steps every env step"
+    )
+    assert [(a["env_id"], a["algo"]) for a in results["agents"]] == [
+        ("PandaReach-v3", "tqc"),
+        ("PandaReachJoints-v3", "sac"),
+    ]
     joints = load_model(run / "transfer/true-reward/PandaReachJoints-v3/model.zip")
     plain = load_model(run / "transfer/true-reward/PandaReach-v3/model.zip")
-    assert type(joints).__name__ == "_TQC"
+    assert (type(joints).__name__, type(plain).__name__) == ("_SAC", "_TQC")
     assert joints.policy_kwargs["net_arch"] == [24, 8]  # not [apprentice]'s [16]
+    assert plain.policy_kwargs["net_arch"] == [16]  # joint control's layers stay there
     assert joints.observation_space["observation"].shape == (13,)  # 6 of the robot + 7 joint angles
     assert plain.observation_space["observation"].shape == (6,)  # joint angles only in joint control
     capsys.readouterr()

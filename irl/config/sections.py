@@ -303,6 +303,26 @@ class TransferConfig:
         lambda v: isinstance(v, int) and (v == -1 or v >= 1),
         "gradient steps in each update of the fresh agents and their yardstick; -1: [apprentice]'s",
     )
+    joint_algo: str = spec(
+        "",
+        "'' or one of " + ", ".join(TRANSFER_ALGOS),
+        lambda v: v in ("", *TRANSFER_ALGOS),
+        "in joint control (PandaReachJoints-v3) the learner instead of algo; '': algo (joint control may "
+        "want another learner than end-effector control)",
+    )
+    joint_net_arch: list[int] = spec(
+        [],
+        "[] or a list of integers >= 1",
+        lambda v: all(isinstance(n, int) and n >= 1 for n in v),
+        "in joint control the hidden layers instead of net_arch; []: as net_arch says",
+    )
+    joint_gradient_steps: int = spec(
+        -1,
+        "-1 or an integer >= 1",
+        lambda v: isinstance(v, int) and (v == -1 or v >= 1),
+        "in joint control the gradient steps of each update instead of gradient_steps; -1: as "
+        "gradient_steps says",
+    )
     joint_angles: bool = spec(
         False,
         "true or false",
@@ -343,6 +363,19 @@ class TransferConfig:
         lambda v: isinstance(v, bool),
         "train agents on each method's recovered reward (false: the yardstick alone, to choose a learner)",
     )
+
+    def learner_in(self, env_id: str) -> dict[str, Any]:
+        """algo, net_arch and gradient_steps of the fresh agents in ``env_id``, as set: in joint control
+        the joint_ keys that are set replace them."""
+        values = {"algo": self.algo, "net_arch": self.net_arch, "gradient_steps": self.gradient_steps}
+        if env_id in JOINT_CONTROL_ENVS:
+            own = {
+                "algo": self.joint_algo,
+                "net_arch": self.joint_net_arch,
+                "gradient_steps": self.joint_gradient_steps,
+            }
+            values |= {key: value for key, value in own.items() if value not in ("", [], -1)}
+        return values
 
 
 def _le(low: float, high: float) -> bool:

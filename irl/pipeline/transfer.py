@@ -115,11 +115,9 @@ def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | Non
     learner = {k: sections["transfer"][k] for k in ("timesteps", "learning_rate", "seed")}
     variant = env_variant(config, env_id)
     later = {
-        "algo": config.transfer.algo,
+        **config.transfer.learner_in(env_id),  # algo, net_arch, gradient_steps: as set for this env
         "joint_angles": variant.joint_angles,
         "start_box": config.transfer.start_box,
-        "net_arch": config.transfer.net_arch,
-        "gradient_steps": config.transfer.gradient_steps,
     }
     learner |= {k: v for k, v in later.items() if v != _LATER_KEYS[k]}
     apprentice = {
@@ -185,7 +183,7 @@ def _train_and_score(
         log(f"transfer: {agent.name} in {env_id}: finished earlier; reused")
         return scores_from(done, str(folder / "metrics.json"))
     reward = _reward(config, agent)
-    settings = transfer_settings(config)
+    settings = transfer_settings(config, env_id)
     seed = transfer_seed(cfg.seed, agent.name, env_id)
     on = "the task reward" if reward is None else "AIRL's reward"
     if agent.w is not None:
@@ -267,21 +265,22 @@ def check_fine_tune_source(config: Config) -> None:
         space = wrong[0].replace("_", " ")
         raise UserError(f"{named} has another {space} than {env_id}'s; give an agent made for {env_id}")
     backend, algo = backend_and_algo(model)
-    if algo != cfg.algo:
+    settings = transfer_settings(config, env_id)
+    if algo != settings.algo:
+        key = "transfer.joint_algo" if cfg.learner_in(env_id)["algo"] != cfg.algo else "transfer.algo"
         raise UserError(
-            f"{named} is a {algo.upper()} agent and transfer.algo = {cfg.algo!r}; "
-            f"set transfer.algo = {algo!r}"
+            f"{named} is a {algo.upper()} agent and {key} = {settings.algo!r}; set {key} = {algo!r}"
         )
     if backend != config.apprentice.backend:
         raise UserError(
             f"{named} was trained by {backend} and apprentice.backend = {config.apprentice.backend!r}; "
             f"set apprentice.backend = {backend!r}"
         )
-    layers, wanted = list(model.policy_kwargs.get("net_arch", [])), list(transfer_settings(config).net_arch)
+    layers, wanted = list(model.policy_kwargs.get("net_arch", [])), list(settings.net_arch)
     if layers != wanted:
+        key = "transfer.joint_net_arch" if env_id in JOINT_CONTROL_ENVS else "transfer.net_arch"
         raise UserError(
-            f"{named} has hidden layers {layers} and the transfer agents {wanted}; "
-            f"set transfer.net_arch = {layers}"
+            f"{named} has hidden layers {layers} and the transfer agents {wanted}; set {key} = {layers}"
         )
 
 

@@ -41,18 +41,28 @@ LEARNER_SECTIONS = {
 }
 
 
-def transfer_settings(config: Config) -> "AgentSettings":
-    """The learner of every transfer agent: [apprentice]'s, with what [transfer] sets of its own
-    (``net_arch`` [] and ``gradient_steps`` -1 keep [apprentice]'s)."""
+def transfer_settings(config: Config, env_id: str) -> "AgentSettings":
+    """The learner of the transfer agents in ``env_id``: [apprentice]'s, with what [transfer] sets of its
+    own for that env (``net_arch`` [] and ``gradient_steps`` -1 keep [apprentice]'s)."""
     cfg, apprentice = config.transfer, config.apprentice
+    own = cfg.learner_in(env_id)
     return dataclasses.replace(
         agent_settings(apprentice, config.features.gamma),
-        algo=cfg.algo,
+        algo=own["algo"],
         timesteps=cfg.timesteps,
         learning_rate=cfg.learning_rate,
-        net_arch=tuple(cfg.net_arch or apprentice.net_arch),
-        gradient_steps=apprentice.gradient_steps if cfg.gradient_steps == -1 else cfg.gradient_steps,
+        net_arch=tuple(own["net_arch"] or apprentice.net_arch),
+        gradient_steps=apprentice.gradient_steps if own["gradient_steps"] == -1 else own["gradient_steps"],
     )
+
+
+def transfer_learner(config: Config) -> str:
+    """The learner of the transfer agents (e.g. ``sbx tqc + HER, 16 every 8``), or, where [transfer]
+    gives joint control another one, each env's after its id."""
+    names = {env_id: transfer_settings(config, env_id).learner for env_id in config.transfer.envs}
+    if len(set(names.values())) == 1:
+        return next(iter(names.values()))
+    return "; ".join(f"{env_id}: {name}" for env_id, name in names.items())
 
 
 def stage_learner(stage: str, config: Config) -> str | None:
@@ -62,7 +72,7 @@ def stage_learner(stage: str, config: Config) -> str | None:
     if section_name is None or (stage == "expert" and config.expert.algo == "scripted"):
         return None
     if stage == "transfer":
-        name = transfer_settings(config).learner
+        name = transfer_learner(config)
     else:  # the name reads no gamma
         name = agent_settings(getattr(config, section_name), config.features.gamma).learner
     demos = min(config.apprentice.demo_episodes, config.demos.episodes) if stage == "learn" else 0
