@@ -39,13 +39,13 @@ class StyledReacher:
     """The scripted reacher that keeps a style, by waypoints (a proportional step toward each).
 
     ``above``: hold a height ``above_margin`` + ``BUFFER`` over the goal until within a third of
-    ``above_radius`` of it horizontally, then descend. ``avoid``: while the straight segment to the goal
-    passes within ``BUFFER`` of the zone, head for a waypoint outside the zone between the arm's and the
-    goal's bearings from its centre, pushing outwards while closer than ``BUFFER``.
+    ``above_radius`` of it horizontally, then descend. ``avoid``: while closer than ``BUFFER`` to the zone
+    (the arm starts 1.1 cm from it), step straight out at full speed; then, while the straight segment
+    to the goal passes within ``BUFFER`` of the zone, head for a waypoint outside the zone between the
+    arm's and the goal's bearings from its centre.
     """
 
     BUFFER = 0.03  # metres of extra clearance: the arm lags its commands by up to a few cm
-    SLOW = 0.7  # 3.5 cm a step near the zone, where the arm's lag could carry it in
     DESCENT = 0.4  # the arm overshoots downwards most: descend at 2 cm a step
     NEAR = 1 / 3  # above: descend once this close to the goal horizontally, in units of above_radius
 
@@ -75,11 +75,12 @@ class StyledReacher:
         degenerate = np.linalg.norm(bisector, axis=-1, keepdims=True) < 0.2
         bisector = np.where(degenerate, n_arm + np.array([0.0, 0.0, 1.0]), bisector)
         waypoint = centre + 1.5 * safe * _unit(bisector)
-        clearance = self.style.clearance(achieved)
-        waypoint = waypoint + np.where((clearance < self.BUFFER)[:, None], 0.05 * n_arm, 0.0)
-        # Slower near the zone, where the arm's lag could carry it in.
-        limit = np.where((blocked | (clearance < 2 * self.BUFFER))[:, None], self.SLOW, 1.0)
-        return np.where(blocked[:, None], waypoint, goal), -limit, limit
+        # Out of the band first, straight and at full speed: each step in it costs style, and the arm
+        # starts 1.1 cm from the zone (a waypoint step from there left 0.0109 in mu_E's style, this one
+        # 0.0010; no slower steps near the zone either: notebook, 2026-12-21, evening).
+        leaving = (self.style.clearance(achieved) < self.BUFFER)[:, None]
+        target = np.where(leaving, achieved + 0.05 * n_arm, np.where(blocked[:, None], waypoint, goal))
+        return target, -np.ones(3), np.ones(3)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
