@@ -12,11 +12,12 @@ from experts.envs import EnvSettings, make_env
 from experts.policies import Scripted
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream, episode_seeds
-from features import get_feature_map
+from features import estimate_feature_expectations, get_feature_map
 from features.maps import MAP_STYLE, REACH_THRESHOLD
 from features.styles import EE_START, FEATURE_BAND, GOAL_HIGH, GOAL_LOW, Style, StyleGeometry
 from irl.cli import main
 from irl.maths.style import cosine_similarity, epic_distance, reference_states, summarise_style
+from irl.pipeline.wiring import features_of
 from tests.conftest import TINY, sampled_rewards
 
 STYLES = ("above", "avoid")
@@ -117,6 +118,15 @@ def test_the_scripted_style_expert_keeps_its_style_and_a_plain_reacher_does_not(
     assert styled.final_success.mean() >= 0.95 and kept["violation_rate"] <= 0.05
     broken = summarise_style(style, plain.achieved_goal, plain.desired_goal)
     assert plain.final_success.mean() >= 0.95 and broken["violation_rate"] >= 0.3
+    if name == "avoid":
+        # The arm starts 1.1 cm from the zone, inside the feature's band, and the expert steps straight
+        # out: its mu holds little of the style feature (a waypoint step from there left 0.0109).
+        assert 0 < style.clearance(EE_START) < FEATURE_BAND
+        phi = get_feature_map("reach_avoid")
+        styled_mu, plain_mu = (
+            estimate_feature_expectations(features_of(ep, phi), 0.95).mu for ep in (styled, plain)
+        )
+        assert styled_mu[1] < 0.003 and plain_mu[1] > 0.02
 
 
 def test_epic_and_cosine_of_linear_rewards():
