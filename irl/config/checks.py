@@ -25,19 +25,13 @@ def check_across_sections(config: Config, source: str) -> None:
 def _check_learners(config: Config, source: str) -> None:
     """Each learner's algorithm exists in its backend: sbx has no DDPG for dict observations, SB3 no
     CrossQ. The transfer agents use [apprentice] backend with [transfer] algo (and joint_algo)."""
+    apprentice_backend = ("apprentice.backend", config.apprentice.backend)
     pairs = [
-        ("apprentice.algo", config.apprentice.algo, "apprentice.backend", config.apprentice.backend),
-        ("transfer.algo", config.transfer.algo, "apprentice.backend", config.apprentice.backend),
+        ("apprentice.algo", config.apprentice.algo, *apprentice_backend),
+        ("transfer.algo", config.transfer.algo, *apprentice_backend),
     ]
     if config.transfer.joint_algo:
-        pairs.append(
-            (
-                "transfer.joint_algo",
-                config.transfer.joint_algo,
-                "apprentice.backend",
-                config.apprentice.backend,
-            )
-        )
+        pairs.append(("transfer.joint_algo", config.transfer.joint_algo, *apprentice_backend))
     if config.expert.algo != "scripted":
         pairs.append(("expert.algo", config.expert.algo, "expert.backend", config.expert.backend))
     for algo_key, algo, backend_key, backend in pairs:

@@ -57,8 +57,8 @@ def transfer_settings(config: Config, env_id: str) -> "AgentSettings":
 
 
 def transfer_learner(config: Config) -> str:
-    """The learner of the transfer agents (e.g. ``sbx tqc + HER, 16 every 8``), or, where [transfer]
-    gives joint control another one, each env's after its id."""
+    """The learner of the transfer agents (e.g. ``sbx tqc + HER, 16 gradient steps every 8 env steps``),
+    or, where [transfer] gives joint control another one, each env's after its id."""
     names = {env_id: transfer_settings(config, env_id).learner for env_id in config.transfer.envs}
     if len(set(names.values())) == 1:
         return next(iter(names.values()))
