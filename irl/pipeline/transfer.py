@@ -267,7 +267,7 @@ def check_fine_tune_source(config: Config) -> None:
     backend, algo = backend_and_algo(model)
     settings = transfer_settings(config, env_id)
     if algo != settings.algo:
-        key = "transfer.joint_algo" if cfg.learner_in(env_id)["algo"] != cfg.algo else "transfer.algo"
+        key = "transfer.algo" if settings.algo == cfg.algo else "transfer.joint_algo"  # the key that set it
         raise UserError(
             f"{named} is a {algo.upper()} agent and {key} = {settings.algo!r}; set {key} = {algo!r}"
         )
