@@ -226,6 +226,13 @@ class ApprenticeConfig(AgentConfig):
         "start apprentice i >= 2 from the earlier apprentice scoring best under w^(i), with a fresh buffer",
     )
     warm_start_timesteps: int = positive_int(1000, "env steps of a warm-started apprentice")
+    warm_start_from: str = choice(
+        "best",
+        ("best", "nearest-of-best"),
+        "which earlier apprentice a warm start begins from: the one scoring best under w^(i), or of those "
+        "within noise of the best (twice the standard error of the difference) the one whose mu is "
+        "nearest mu_E",
+    )
     stop_gap: float = non_negative(
         0.1,
         "a number",

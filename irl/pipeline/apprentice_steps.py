@@ -44,7 +44,7 @@ class ApprenticeSteps:
         self.scratch = agent_settings(config.apprentice, config.features.gamma)
         self.warm = dataclasses.replace(self.scratch, timesteps=config.apprentice.warm_start_timesteps)
         self.runner = rollout_runner(config, demo_goals=True)  # mu on the goals mu_E was measured on
-        self.apprentice_mus: dict[int, np.ndarray] = {}
+        self.apprentice_mus: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # index: (mu, its stderr)
         self.shared: SharedWork | None = None  # set by the stage once the inputs are known
 
     def _say(self, message: str) -> None:
@@ -125,10 +125,23 @@ class ApprenticeSteps:
         return estimate.mu, estimate.stderr
 
     def warm_start_parent(self, w: np.ndarray) -> int | None:
-        """The earlier apprentice whose mu scores best under the new w (w . mu_j), if warm starts are on."""
+        """The earlier apprentice a warm start begins from, if warm starts are on: the one whose mu scores
+        best under the new w (w . mu_j); with ``warm_start_from = "nearest-of-best"``, of those whose score
+        is within twice the standard error of its difference to the best, the one whose mu is nearest
+        mu_E. Under a w that weighs reaching little, a policy that never reaches and one that reaches
+        straight through the style can score alike, and the RL step learns the expert's behaviour far
+        sooner from the one nearer it."""
         if not self.config.apprentice.warm_start or not self.apprentice_mus:
             return None
-        return max(self.apprentice_mus, key=lambda j: float(w @ self.apprentice_mus[j]))
+        scores = {
+            j: (float(w @ mu), float(np.sqrt((w**2) @ se**2))) for j, (mu, se) in self.apprentice_mus.items()
+        }
+        best = max(scores, key=lambda j: scores[j][0])
+        if self.config.apprentice.warm_start_from == "best":
+            return best
+        top, top_se = scores[best]
+        tied = [j for j, (score, se) in scores.items() if score >= top - 2 * np.hypot(se, top_se)]
+        return min(tied, key=lambda j: float(np.linalg.norm(self.mu_expert - self.apprentice_mus[j][0])))
 
     def early_stop(self, reward: LinearReward) -> EarlyStop | None:
         """Stop once the apprentice's recent episodes are within ``stop_gap`` of the expert under w."""

@@ -79,14 +79,14 @@ def _run_loop(job: StageJob, expert: dict[str, Any], max_iterations: int) -> Loo
     steps = ApprenticeSteps(config, method, mu_expert, store, log)
     done = store.resume(job.inputs, job.force, steps.feature_map.dim, lambda m: log(f"learn {method}: {m}"))
     steps.shared = SharedWork(paths.root / "irl", job.inputs, job.force)
-    steps.apprentice_mus = {it.index: it.mu for it in done if it.index >= 1}
+    steps.apprentice_mus = {it.index: (it.mu, it.mu_stderr) for it in done if it.index >= 1}
     if done:
         log(f"learn {method}: resuming after {len(done)} finished iteration(s)")
 
     def commit(iteration: Any) -> None:
         store.commit(iteration)
         if iteration.index >= 1:
-            steps.apprentice_mus[iteration.index] = iteration.mu
+            steps.apprentice_mus[iteration.index] = (iteration.mu, iteration.mu_stderr)
         distance = np.linalg.norm(mu_expert - iteration.mu)
         log(f"learn {method}: iteration {iteration.index} done, ||mu_E - mu|| = {distance:.4f}")
 
