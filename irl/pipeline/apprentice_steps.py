@@ -125,23 +125,12 @@ class ApprenticeSteps:
         return estimate.mu, estimate.stderr
 
     def warm_start_parent(self, w: np.ndarray) -> int | None:
-        """The earlier apprentice a warm start begins from, if warm starts are on: the one whose mu scores
-        best under the new w (w . mu_j); with ``warm_start_from = "nearest-of-best"``, of those whose score
-        is within twice the standard error of its difference to the best, the one whose mu is nearest
-        mu_E. Under a w that weighs reaching little, a policy that never reaches and one that reaches
-        straight through the style can score alike, and the RL step learns the expert's behaviour far
-        sooner from the one nearer it."""
+        """The earlier apprentice a warm start begins from (:func:`warm_start_parent`), if they are on."""
         if not self.config.apprentice.warm_start or not self.apprentice_mus:
             return None
-        scores = {
-            j: (float(w @ mu), float(np.sqrt((w**2) @ se**2))) for j, (mu, se) in self.apprentice_mus.items()
-        }
-        best = max(scores, key=lambda j: scores[j][0])
-        if self.config.apprentice.warm_start_from == "best":
-            return best
-        top, top_se = scores[best]
-        tied = [j for j, (score, se) in scores.items() if score >= top - 2 * np.hypot(se, top_se)]
-        return min(tied, key=lambda j: float(np.linalg.norm(self.mu_expert - self.apprentice_mus[j][0])))
+        return warm_start_parent(
+            self.config.apprentice.warm_start_from, w, self.apprentice_mus, self.mu_expert
+        )
 
     def early_stop(self, reward: LinearReward) -> EarlyStop | None:
         """Stop once the apprentice's recent episodes are within ``stop_gap`` of the expert under w."""
@@ -170,3 +159,23 @@ class ApprenticeSteps:
             return None
         demos = load_episodes(self.store.paths.demos, "rerun `irl demos --force`")
         return demos.take(slice(wanted))
+
+
+def warm_start_parent(
+    rule: str, w: np.ndarray, apprentices: dict[int, tuple[np.ndarray, np.ndarray]], mu_expert: np.ndarray
+) -> int:
+    """Of the earlier apprentices (index: (mu, its stderr)), the one whose mu scores best under the new w
+    (w . mu_j); by the rule ``nearest-of-best``, of those whose score is within twice the standard error
+    of its difference to the best, the one whose mu is nearest mu_E.
+
+    Why the second: under a w that weighs reaching little, a policy that never reaches and one that
+    reaches straight through the style score alike, and the RL step finds the expert's behaviour far
+    sooner from the one nearer it.
+    """
+    scores = {j: (float(w @ mu), float(np.sqrt(w**2 @ se**2))) for j, (mu, se) in apprentices.items()}
+    best = max(scores, key=lambda j: scores[j][0])
+    if rule == "best":
+        return best
+    top, top_se = scores[best]
+    tied = [j for j, (score, se) in scores.items() if score >= top - 2 * np.hypot(se, top_se)]
+    return min(tied, key=lambda j: float(np.linalg.norm(mu_expert - apprentices[j][0])))
