@@ -240,6 +240,13 @@ class ApprenticeConfig(AgentConfig):
         "is at most this (unit w); 0 always trains the full budget",
     )
     stop_episodes: int = positive_int(5, "training episodes behind each early-stop check")
+    extend_rounds: int = non_negative(
+        0,
+        "an integer",
+        "at most this many rounds of warm_start_timesteps more env steps for an apprentice whose shortfall "
+        "under its own w, on irl.mu_episodes check rollouts of their own seeds, exceeds what noise and "
+        "stop_gap explain (each round warm from the apprentice itself, its buffer started afresh); 0 = none",
+    )
     reuse_episodes: int = non_negative(
         20,
         "an integer",

@@ -4,6 +4,7 @@ policy's mu. What one method finishes, another with the same inputs takes from :
 import dataclasses
 import shutil
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,15 +13,18 @@ from common.errors import UserError
 from common.files import read_json, to_json
 from experts.episodes import Episodes, load_episodes
 from experts.policies import PolicySpec, Random, Saved, behaviour_digest
-from experts.seeding import Stream, apprentice_seed, episode_seeds
+from experts.seeding import Stream, apprentice_seed, derived_seed, episode_seeds
 from experts.training import EarlyStop, save_model, train
 from features import LinearReward, estimate_feature_expectations
 from irl.config import Config
+from irl.maths.shortfall import Shortfall, shortfall
 from irl.pipeline.freshness import Log
 from irl.pipeline.iteration_store import IterationStore
 from irl.pipeline.rundir import APPRENTICE_MODEL, MU_EPISODES
 from irl.pipeline.shared_work import SharedWork
 from irl.pipeline.wiring import agent_settings, env_settings, feature_map_of, features_of, rollout_runner
+
+CHECK_SALT = 1_000_000  # the extension rounds' check rollouts: above any iteration index, the mu salts
 
 
 class ApprenticeSteps:
@@ -28,9 +32,16 @@ class ApprenticeSteps:
     staging folders until their iteration is committed."""
 
     def __init__(
-        self, config: Config, method: str, mu_expert: np.ndarray, store: IterationStore, log: Log
+        self,
+        config: Config,
+        method: str,
+        expert: tuple[np.ndarray, np.ndarray],
+        store: IterationStore,
+        log: Log,
     ) -> None:
-        self.config, self.method, self.mu_expert, self.store, self.log = config, method, mu_expert, store, log
+        """``expert``: mu_E and its standard error."""
+        self.config, self.method, self.store, self.log = config, method, store, log
+        self.mu_expert, self.mu_expert_stderr = expert
         self.feature_map = feature_map_of(config)
         self.reuse = min(config.apprentice.reuse_episodes, config.irl.mu_episodes)
         self.demos = self._demonstrations()
@@ -87,6 +98,7 @@ class ApprenticeSteps:
         if metrics["stopped_early"]:
             self._say(f"iteration {index}: matched the expert under w after {metrics['timesteps']} env steps")
         save_model(model, model_file)
+        metrics = self.extend_while_short(index, reward, model_file, metrics)
         result = {
             **metrics,
             "seed": seed,
@@ -96,6 +108,65 @@ class ApprenticeSteps:
         }
         SharedWork.publish(shared, {"metrics.json": to_json(result)}, {APPRENTICE_MODEL: model_file})
         return {**result, "shared": False}
+
+    def extend_while_short(
+        self, index: int, reward: LinearReward, model_file: Path, metrics: dict[str, Any]
+    ) -> dict[str, Any]:
+        """Up to ``extend_rounds`` rounds of ``warm_start_timesteps`` more env steps, each warm from the
+        apprentice itself, while its shortfall under its own w exceeds noise and ``stop_gap``.
+
+        Why: under a w that weighs reaching at a fiftieth of the style, the warm start's budget leaves
+        an apprentice that keeps the style and seldom reaches, far short of the expert, where four times
+        the steps reach on every episode (notebook, 2026-12-21). The check rolls out on seeds of its own,
+        so the mu the loop then estimates is not the one that ended the rounds.
+        """
+        rounds = self.config.apprentice.extend_rounds
+        if rounds == 0:
+            return metrics
+        found = self.check_shortfall(index, 0, reward, model_file)
+        checks = [found.value]
+        done = 0
+        while done < rounds and found.exceeds(self.config.apprentice.stop_gap):
+            done += 1
+            self._say(
+                f"iteration {index}: short of the expert under w by {found.value:.4f} "
+                f"(+/- {found.stderr:.4f}); round {done} of {rounds} more"
+            )
+            model, more = train(
+                self.warm,
+                env_settings(
+                    self.config,
+                    Stream.APPRENTICE_TRAIN,
+                    derived_seed(self.config.run.seed, index, f"round {done}"),
+                    reward_fn=reward,
+                ),
+                init_from=model_file,
+                replay=self.replayed_episodes(from_scratch=False),
+            )
+            save_model(model, model_file)
+            metrics = {
+                **metrics,
+                "timesteps": metrics["timesteps"] + more["timesteps"],
+                "train_wall_s": round(metrics["train_wall_s"] + more["train_wall_s"], 3),
+            }
+            found = self.check_shortfall(index, done, reward, model_file)
+            checks.append(found.value)
+        return {**metrics, "extend_rounds": done, "check_shortfalls": checks}
+
+    def check_shortfall(self, index: int, round_: int, reward: LinearReward, model_file: Path) -> Shortfall:
+        """The shortfall of the model in ``model_file`` under ``reward``, from check rollouts: the mu
+        stream's seeds under a salt no mu estimate uses."""
+        seeds = episode_seeds(
+            Stream.MU_ROLLOUTS,
+            self.config.run.seed,
+            self.config.irl.mu_episodes,
+            salt=CHECK_SALT + 1000 * index + round_,
+        )
+        episodes = self.runner.run(Saved(model_file), seeds)
+        estimate = estimate_feature_expectations(
+            features_of(episodes, self.feature_map), self.config.features.gamma
+        )
+        return shortfall(reward.w, self.mu_expert, self.mu_expert_stderr, estimate.mu, estimate.stderr)
 
     def estimate_mu(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """mu and its standard error of policy ``index`` (0: uniform random) from fresh rollouts, or from

@@ -76,7 +76,7 @@ def _run_loop(job: StageJob, expert: dict[str, Any], max_iterations: int) -> Loo
     method = cast(Method, job.method)  # a name [irl] methods was checked against
     mu_expert = np.asarray(expert["mu"], dtype=np.float64)
     store = IterationStore(paths, method)
-    steps = ApprenticeSteps(config, method, mu_expert, store, log)
+    steps = ApprenticeSteps(config, method, (mu_expert, np.asarray(expert["stderr"])), store, log)
     done = store.resume(job.inputs, job.force, steps.feature_map.dim, lambda m: log(f"learn {method}: {m}"))
     steps.shared = SharedWork(paths.root / "irl", job.inputs, job.force)
     steps.apprentice_mus = {it.index: (it.mu, it.mu_stderr) for it in done if it.index >= 1}
