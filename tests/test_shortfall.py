@@ -95,3 +95,26 @@ def test_the_sentence_tells_a_shortfall_within_the_gap_from_none_and_from_one_be
     assert beyond.startswith(
         "The RL step, not the IRL, is the limit at projection apprentice(s) 2 (up to 0.3000)"
     )
+
+
+@pytest.mark.parametrize(("stop_gap", "rounds"), [(0.1, 2), (10.0, 0)])
+def test_an_apprentice_short_of_its_w_trains_more_rounds_until_it_is_not(
+    smoke_features, tmp_path, capsys, stop_gap, rounds
+):
+    """apprentice.extend_rounds: the smoke apprentices (300 env steps) stay short of the expert, so each
+    gets every round of warm_start_timesteps more, counted in its env steps; under a gap too wide to
+    miss, one check finds it within and none is trained."""
+    from irl.cli import main
+    from tests.conftest import own_copy
+
+    run = own_copy(smoke_features, tmp_path)
+    args = ["learn", "--run-dir", str(run), "--method", "projection", "--set", "apprentice.extend_rounds=2"]
+    assert main([*args, "--set", f"apprentice.stop_gap={stop_gap}"]) == 0
+    log = capsys.readouterr().err
+    history = load_history(run / "irl/projection/history.json", "projection")
+    for it in history.apprentices:
+        warm = it.metrics["warm_start_from"] is not None
+        assert it.metrics["extend_rounds"] == rounds and len(it.metrics["check_shortfalls"]) == rounds + 1
+        budget = (200 if warm else 300) + 200 * rounds  # the smoke budgets; a gap of 10 stops early
+        assert it.metrics["timesteps"] == budget if rounds else it.metrics["timesteps"] <= budget
+    assert log.count("round 2 of 2 more") == (len(history.apprentices) if rounds else 0)
