@@ -41,8 +41,8 @@ def test_an_apprentice_given_far_too_few_steps_is_flagged_in_history_and_report(
     markdown = (smoke_run / "report/report.md").read_text()
     assert "The RL step, not the IRL, is the limit at max-margin apprentice(s) 1, 2" in markdown
     assert (
-        "| method | apprentice | w . (mu_E - mu) (2 se) | beyond noise | beyond noise and stop_gap |"
-        in markdown
+        "| method | apprentice | env steps (rounds more) | w . (mu_E - mu) (2 se) | beyond noise "
+        "| beyond noise and stop_gap |" in markdown
     )
     assert (smoke_run / "report/shortfall.png").is_file()
 

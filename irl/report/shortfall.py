@@ -8,7 +8,14 @@ import numpy as np
 from irl.pipeline.schemas import HistoryRecord
 from irl.report.figures import integer_iterations_and_legend, new_figure, save_figure
 
-COLUMNS = ("method", "apprentice", "w . (mu_E - mu) (2 se)", "beyond noise", "beyond noise and stop_gap")
+COLUMNS = (
+    "method",
+    "apprentice",
+    "env steps (rounds more)",
+    "w . (mu_E - mu) (2 se)",
+    "beyond noise",
+    "beyond noise and stop_gap",
+)
 
 #: What the apprentices table says before it.
 NOTE = (
@@ -16,7 +23,8 @@ NOTE = (
     "its standard error (from mu_E's and mu_i's). The expert is a feasible policy, so an apprentice optimal "
     "for w_i has s_i <= 0 up to noise; one beyond twice its standard error and the early-stop gap "
     "([apprentice] stop_gap, where its training may end) fell short of its w: there the RL step, not the "
-    "IRL, is the limit."
+    "IRL, is the limit. With [apprentice] extend_rounds, an apprentice found short on check rollouts of "
+    "its own trained more rounds (counted here) before its mu was estimated."
 )
 
 
@@ -26,6 +34,7 @@ def shortfall_rows(histories: dict[str, HistoryRecord]) -> list[list[str]]:
         [
             method,
             str(it.index),
+            f"{it.metrics.get('timesteps', 0):,} ({it.metrics.get('extend_rounds', 0)})",
             f"{it.shortfall:.4f} ({2 * (it.shortfall_stderr or 0.0):.4f})",
             "yes" if it.beyond(0.0) else "no",
             "yes" if it.beyond(h.shortfall_tolerance) else "no",
