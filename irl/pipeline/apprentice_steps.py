@@ -239,9 +239,9 @@ def warm_start_parent(
     (w . mu_j); by the rule ``nearest-of-best``, of those whose score is within twice the standard error
     of its difference to the best, the one whose mu is nearest mu_E.
 
-    Why the second: under a w that weighs reaching little, a policy that never reaches and one that
-    reaches straight through the style score alike, and the RL step finds the expert's behaviour far
-    sooner from the one nearer it.
+    Why the second: max-margin's w scores the apprentices that bound it alike (to 1e-10 under a w that
+    weighs reaching little: one that never reaches and one that reaches straight through the style), so
+    "best" picks among them by rounding; this picks the one nearest the expert's behaviour on purpose.
     """
     scores = {j: (float(w @ mu), float(np.sqrt(w**2 @ se**2))) for j, (mu, se) in apprentices.items()}
     best = max(scores, key=lambda j: scores[j][0])
