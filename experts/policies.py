@@ -36,7 +36,8 @@ class ScriptedReacher:
 
 
 class StyledReacher:
-    """The scripted reacher that keeps a style, by waypoints (a proportional step toward each).
+    """The scripted reacher that keeps a style, by waypoints (a proportional step toward each). A change
+    of what it does bumps its style's version in :mod:`experts.scripted_versions`.
 
     ``above``: hold a height ``above_margin`` + ``BUFFER`` over the goal until within a third of
     ``above_radius`` of it horizontally, then descend. ``avoid``: while closer than ``BUFFER`` to the zone

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from common.errors import UserError
 from common.files import copy_file, write_if_changed, write_json
-from irl.config import Config, load_config, section_toml
+from irl.config import Config, load_config
 from irl.pipeline.freshness import Log, StageStamp, read_record
 from irl.pipeline.job import StageJob
 from irl.pipeline.rundir import RunPaths
@@ -35,7 +35,7 @@ def prepare_run(run_dir: Path, config_path: Path | None, overrides: list[str]) -
     config, paths = load_run(run_dir, config_path, overrides)
     write_if_changed(paths.config, config.to_toml())
     for stage in STAGES:
-        write_if_changed(paths.params(stage.name), section_toml(config, *stage.sections))
+        write_if_changed(paths.params(stage.name), stage.parameters(config))
     return config, paths
 
 
@@ -166,6 +166,4 @@ def stage_status(config: Config, paths: RunPaths, pipeline_only: bool = False) -
 def _parameters_changed(stage: Stage, config: Config, paths: RunPaths) -> bool:
     """Whether recording ``config`` would rewrite the stage's parameter file (read, not written)."""
     recorded = paths.params(stage.name)
-    return recorded.is_file() and recorded.read_text(encoding="utf-8") != section_toml(
-        config, *stage.sections
-    )
+    return recorded.is_file() and recorded.read_text(encoding="utf-8") != stage.parameters(config)

@@ -14,10 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from irl.config import Config
+from irl.config import Config, section_toml
 from irl.pipeline.freshness import StageFiles
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import demo_source_files
+from irl.pipeline.wiring import demo_source_files, scripted_version
 
 if TYPE_CHECKING:
     from irl.pipeline.job import StageJob
@@ -140,6 +140,15 @@ class Stage:
     method_outputs: Callable[[RunPaths, str], tuple[Path, ...]] | None = None
     #: a per-method stage's way of running its methods side by side (``[compute] method_processes``)
     load_side_by_side: Callable[[], SideBySide] | None = None
+    #: what the stage computes with besides its config, such as a scripted controller's version: a line
+    #: of its parameter file, so a change makes the stage stale
+    code_version: Callable[[Config], str | None] = lambda config: None
+
+    def parameters(self, config: Config) -> str:
+        """The text of its parameter file: the sections it reads, then its code version if any."""
+        text = section_toml(config, *self.sections)
+        version = self.code_version(config)
+        return text if version is None else f"{text}\n# {version}\n"
 
     @property
     def per_method(self) -> bool:
@@ -155,6 +164,7 @@ STAGES: tuple[Stage, ...] = (
         outputs=_expert_files,
         target="expert/metrics.json",
         extra_inputs=lambda config, paths: demo_source_files(config),
+        code_version=scripted_version,
     ),
     Stage(
         "task-only",

@@ -169,3 +169,21 @@ def test_joint_controls_own_learner_is_a_new_agent_there_only():
     assert key(joints, "transfer.joint_algo=sac") != key(joints)
     assert key(joints, "transfer.joint_gradient_steps=16") != key(joints)
     assert key(joints, "transfer.joint_algo=tqc", "transfer.joint_net_arch=[256, 256]") == key(joints)
+
+
+def test_a_new_scripted_controller_makes_the_expert_and_what_follows_stale(learned_run, capsys, monkeypatch):
+    """The stamps digest configs and files; a scripted controller is code, so its version is a line of
+    the expert stage's parameter file (versions above 1 only: older run folders stay up to date)."""
+    from experts.scripted_versions import SCRIPTED_VERSIONS
+    from features.styles import STYLES
+
+    assert set(SCRIPTED_VERSIONS) == set(STYLES)
+    assert _states(capsys, learned_run)["expert"] == "up to date"
+    monkeypatch.setitem(SCRIPTED_VERSIONS, "none", 2)  # the smoke config's plain scripted reacher
+    states = _states(capsys, learned_run)
+    assert states["expert"] == "stale (its parameters changed)"
+    assert states["demos"] == states["learn projection"] == "stale (an earlier stage's parameters changed)"
+    _irl(capsys, "expert", "--run-dir", learned_run)
+    params = (learned_run / "params/expert.toml").read_text()
+    assert params.endswith("\n# scripted none controller, version 2\n")
+    assert _states(capsys, learned_run)["expert"] == "up to date"

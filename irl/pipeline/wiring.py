@@ -79,6 +79,17 @@ def stage_learner(stage: str, config: Config) -> str | None:
     return f"{name}, {demos} demonstrations in each buffer" if demos else name
 
 
+def scripted_version(config: Config) -> str | None:
+    """The scripted expert's controller version, where above 1 (the expert stage's parameter file)."""
+    from experts.scripted_versions import SCRIPTED_VERSIONS
+
+    if config.expert.algo != "scripted" or config.demos.imported:
+        return None
+    style = config.expert.style
+    version = SCRIPTED_VERSIONS[style]
+    return None if version == 1 else f"scripted {style} controller, version {version}"
+
+
 def feature_map_of(config: Config) -> FeatureMap:
     """phi of the run: [features] map with the [style] geometry."""
     return get_feature_map(config.features.map, config.style.geometry())
