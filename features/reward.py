@@ -41,6 +41,10 @@ class LinearReward:
         w_unit = w / norm
         return cls(feature_map, w_unit, float(np.clip(w_unit, 0.0, None).sum()))
 
+    def scaled(self, factor: float) -> "LinearReward":
+        """The same reward times ``factor`` > 0: the same optimal policies, another scale to learn on."""
+        return LinearReward(self.feature_map, self.w * factor, self.offset * factor)
+
     def __call__(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
         """Rewards of shape (...) for goals of shape (..., 3)."""
         return self.feature_map(achieved_goal, desired_goal) @ self.w - self.offset

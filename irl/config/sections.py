@@ -337,6 +337,11 @@ class TransferConfig:
         "in joint control the gradient steps of each update instead of gradient_steps; -1: as "
         "gradient_steps says",
     )
+    joint_reward_scale: float = positive(
+        1.0,
+        "in joint control every fresh agent's reward (each method's w, the yardstick's w*, AIRL's) times "
+        "this: the same rewards, on another scale for the learner's entropy bonus and critic; 1: as they are",
+    )
     joint_angles: bool = spec(
         False,
         "true or false",
@@ -379,14 +384,20 @@ class TransferConfig:
     )
 
     def learner_in(self, env_id: str) -> dict[str, Any]:
-        """algo, net_arch and gradient_steps of the fresh agents in ``env_id``, as set: in joint control
-        the joint_ keys that are set replace them."""
-        values = {"algo": self.algo, "net_arch": self.net_arch, "gradient_steps": self.gradient_steps}
+        """algo, net_arch, gradient_steps and reward_scale of the fresh agents in ``env_id``, as set: in
+        joint control the joint_ keys that are set replace them."""
+        values = {
+            "algo": self.algo,
+            "net_arch": self.net_arch,
+            "gradient_steps": self.gradient_steps,
+            "reward_scale": 1.0,
+        }
         if env_id in JOINT_CONTROL_ENVS:
             own = {
                 "algo": self.joint_algo,
                 "net_arch": self.joint_net_arch,
                 "gradient_steps": self.joint_gradient_steps,
+                "reward_scale": self.joint_reward_scale,
             }
             values |= {key: value for key, value in own.items() if value not in ("", [], -1)}
         return values

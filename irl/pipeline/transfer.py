@@ -38,6 +38,7 @@ adversarial method recovered, read against the same yardstick.
 """
 
 import dataclasses
+import functools
 import shutil
 import time
 from dataclasses import dataclass
@@ -88,7 +89,14 @@ if TYPE_CHECKING:
 
 #: [transfer] keys added after the first agents were kept, with the values those agents were made with:
 #: a key at that value is left out of the agent's digest, so those agents stay reusable.
-_LATER_KEYS = {"algo": "td3", "joint_angles": False, "start_box": [], "net_arch": [], "gradient_steps": -1}
+_LATER_KEYS = {
+    "algo": "td3",
+    "joint_angles": False,
+    "start_box": [],
+    "net_arch": [],
+    "gradient_steps": -1,
+    "reward_scale": 1.0,
+}
 #: The same for [apprentice] keys: the learner's library and update rhythm.
 _LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1, "gradient_steps": -1}
 #: [apprentice] keys of the IRL loop alone, which no transferred agent reads.
@@ -115,7 +123,7 @@ def _agent_key(config: Config, agent: _Agent, env_id: str, source_key: str | Non
     learner = {k: sections["transfer"][k] for k in ("timesteps", "learning_rate", "seed")}
     variant = env_variant(config, env_id)
     later = {
-        **config.transfer.learner_in(env_id),  # algo, net_arch, gradient_steps: as set for this env
+        **config.transfer.learner_in(env_id),  # algo, net_arch, gradient_steps, reward_scale: this env's
         "joint_angles": variant.joint_angles,
         "start_box": config.transfer.start_box,
     }
@@ -151,16 +159,23 @@ def _reward_key(agent: _Agent) -> Any:
     return "task reward" if agent.w is None else np.round(agent.w, 9).tolist()
 
 
-def _reward(config: Config, agent: _Agent) -> "RewardFn | None":
-    """What ``agent`` trains on: its w's reward, the AIRL discriminator's, or (None) the env's own."""
+def _reward(config: Config, agent: _Agent, scale: float = 1.0) -> "RewardFn | None":
+    """What ``agent`` trains on: its w's reward or the AIRL discriminator's, times ``scale``, or (None)
+    the env's own."""
     if agent.discriminator is not None:
         from experts.adversarial_her import Discriminator
 
         disc = Discriminator.load(
             agent.discriminator, agent.method, feature_map_of(config), config.features.gamma
         )
-        return disc.reward
-    return None if agent.w is None else LinearReward.for_apprentice(feature_map_of(config), agent.w)
+        return disc.reward if scale == 1.0 else functools.partial(_times, scale, disc.reward)
+    if agent.w is None:
+        return None
+    return LinearReward.for_apprentice(feature_map_of(config), agent.w).scaled(scale)
+
+
+def _times(scale: float, reward: "RewardFn", achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+    return scale * reward(achieved, desired)
 
 
 def _train_and_score(
@@ -182,13 +197,16 @@ def _train_and_score(
     if (done := finished_with_key(folder, key, "transfer metrics", "transfer --force")) is not None:
         log(f"transfer: {agent.name} in {env_id}: finished earlier; reused")
         return scores_from(done, str(folder / "metrics.json"))
-    reward = _reward(config, agent)
+    scale = cfg.learner_in(env_id)["reward_scale"]
+    reward = _reward(config, agent, scale)
     settings = transfer_settings(config, env_id)
     seed = transfer_seed(cfg.seed, agent.name, env_id)
     on = "the task reward" if reward is None else "AIRL's reward"
     if agent.w is not None:
         on = f"w = {np.round(agent.w, 3).tolist()}"
     start_from = "from scratch" if source is None else "from the task-only agent"
+    if scale != 1.0 and reward is not None:
+        on += f", times {scale:g}"
     log(f"transfer: {agent.name} in {env_id}: {settings.learner}, {start_from} on {on}")
     start = time.perf_counter()
     model, metrics = train(
