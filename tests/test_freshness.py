@@ -150,6 +150,7 @@ def test_a_transferred_agent_is_kept_across_settings_only_the_loop_reads():
         return _agent_key(config, _Agent("true-reward", np.array([1.0, 0.0])), "PandaReach-v3", None)
 
     assert key("apprentice.demo_episodes=0") == key("apprentice.demo_episodes=100")
+    assert key("apprentice.extend_rounds=3", "apprentice.warm_start_from=nearest-of-best") == key()
     assert key("apprentice.net_arch=[32, 32]") != key()
 
 
@@ -160,7 +161,11 @@ def test_joint_controls_own_learner_is_a_new_agent_there_only():
     from irl.pipeline.transfer import _Agent, _agent_key
 
     def key(env_id, *overrides):  # reach_avoid: algo tqc, net_arch [256, 256]; its joint_ keys unset here
-        unset = ["transfer.joint_net_arch=[]", "transfer.joint_gradient_steps=-1"]
+        unset = [
+            "transfer.joint_net_arch=[]",
+            "transfer.joint_gradient_steps=-1",
+            "transfer.joint_reward_scale=1",
+        ]
         config = load_config(CONFIGS / "reach_avoid.toml", [*unset, *overrides])
         return _agent_key(config, _Agent("true-reward", np.array([1.0, 0.0])), env_id, None)
 
@@ -169,6 +174,8 @@ def test_joint_controls_own_learner_is_a_new_agent_there_only():
     assert key(joints, "transfer.joint_algo=sac") != key(joints)
     assert key(joints, "transfer.joint_gradient_steps=16") != key(joints)
     assert key(joints, "transfer.joint_algo=tqc", "transfer.joint_net_arch=[256, 256]") == key(joints)
+    assert key(joints, "transfer.joint_reward_scale=10") != key(joints)
+    assert key("PandaReach-v3", "transfer.joint_reward_scale=10") == key("PandaReach-v3")
 
 
 def test_a_new_scripted_controller_makes_the_expert_and_what_follows_stale(learned_run, capsys, monkeypatch):

@@ -100,7 +100,7 @@ _LATER_KEYS = {
 #: The same for [apprentice] keys: the learner's library and update rhythm.
 _LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1, "gradient_steps": -1}
 #: [apprentice] keys of the IRL loop alone, which no transferred agent reads.
-_LOOP_ONLY_APPRENTICE_KEYS = ("demo_episodes",)
+_LOOP_ONLY_APPRENTICE_KEYS = ("demo_episodes", "warm_start_from", "extend_rounds")
 
 
 @dataclass(frozen=True)
