@@ -274,28 +274,35 @@ def test_a_start_box_the_arm_cannot_reach_is_refused_before_any_training(smoke_r
 
 @pytest.mark.slow
 def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, tmp_path, capsys):
-    """[transfer] algo, joint control's own learner (joint_algo, joint_net_arch, joint_gradient_steps),
-    joint_angles and start_box reach the agents; the yardstick alone (recovered = false) needs no
-    method's agent, and the same yardstick is reused once the methods' agents join."""
+    """[transfer] algo, joint control's own learner (joint_algo, joint_net_arch, joint_gradient_steps)
+    and reward scale, joint_angles and start_box reach the agents; the yardstick alone (recovered =
+    false) needs no method's agent, and the same yardstick is reused once the methods' agents join."""
     from experts.training import load_model
 
     run = own_copy(smoke_run, tmp_path)
     box = "transfer.start_box=[[-0.08, -0.1, 0.12], [0.12, 0.1, 0.28]]"
     options = ["transfer.timesteps=120", 'transfer.envs=["PandaReach-v3", "PandaReachJoints-v3"]']
     options += ["transfer.algo=tqc", "transfer.joint_algo=sac", "transfer.joint_net_arch=[24, 8]"]
-    options += ["transfer.joint_gradient_steps=2", "transfer.joint_angles=true", box]
+    options += [
+        "transfer.joint_gradient_steps=2",
+        "transfer.joint_reward_scale=5",
+        "transfer.joint_angles=true",
+        box,
+    ]
     sets = [part for option in options for part in ("--set", option)]
     assert main(["transfer", "--run-dir", str(run), *sets, "--set", "transfer.recovered=false"]) == 0
     results = json.loads((run / "transfer/results.json").read_text())
     assert (results["algo"], results["joint_angles"], len(results["start_box"])) == ("tqc", True, 2)
     assert results["learner"] == (
         "PandaReach-v3: sb3 tqc + HER, every step; "
-        "PandaReachJoints-v3: sb3 sac + HER, 2 gradient steps every env step"
+        "PandaReachJoints-v3: sb3 sac + HER, 2 gradient steps every env step, rewards x 5"
     )
     assert [(a["env_id"], a["algo"]) for a in results["agents"]] == [
         ("PandaReach-v3", "tqc"),
         ("PandaReachJoints-v3", "sac"),
     ]
+    plain_w, joints_w = (np.asarray(a["w"]) for a in results["agents"])
+    assert np.linalg.norm(plain_w) == pytest.approx(1.0) and joints_w == pytest.approx(5 * plain_w)
     joints = load_model(run / "transfer/true-reward/PandaReachJoints-v3/model.zip")
     plain = load_model(run / "transfer/true-reward/PandaReach-v3/model.zip")
     assert (type(joints).__name__, type(plain).__name__) == ("_SAC", "_TQC")

@@ -59,10 +59,16 @@ def transfer_settings(config: Config, env_id: str) -> "AgentSettings":
 def transfer_learner(config: Config) -> str:
     """The learner of the transfer agents (e.g. ``sbx tqc + HER, 16 gradient steps every 8 env steps``),
     or, where [transfer] gives joint control another one, each env's after its id."""
-    names = {env_id: transfer_settings(config, env_id).learner for env_id in config.transfer.envs}
+    names = {env_id: _transfer_learner_in(config, env_id) for env_id in config.transfer.envs}
     if len(set(names.values())) == 1:
         return next(iter(names.values()))
     return "; ".join(f"{env_id}: {name}" for env_id, name in names.items())
+
+
+def _transfer_learner_in(config: Config, env_id: str) -> str:
+    scale = config.transfer.learner_in(env_id)["reward_scale"]
+    name = transfer_settings(config, env_id).learner
+    return name if scale == 1.0 else f"{name}, rewards x {scale:g}"
 
 
 def stage_learner(stage: str, config: Config) -> str | None:
