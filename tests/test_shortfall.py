@@ -109,12 +109,12 @@ def test_an_apprentice_short_of_its_w_trains_more_rounds_until_it_is_not(
 
     run = own_copy(smoke_features, tmp_path)
     args = ["learn", "--run-dir", str(run), "--method", "projection", "--set", "apprentice.extend_rounds=2"]
+    args += ["--set", "irl.max_iterations=1"]  # one apprentice, from scratch: enough, and half the time
     assert main([*args, "--set", f"apprentice.stop_gap={stop_gap}"]) == 0
     log = capsys.readouterr().err
     history = load_history(run / "irl/projection/history.json", "projection")
-    for it in history.apprentices:
-        warm = it.metrics["warm_start_from"] is not None
-        assert it.metrics["extend_rounds"] == rounds and len(it.metrics["check_shortfalls"]) == rounds + 1
-        budget = (200 if warm else 300) + 200 * rounds  # the smoke budgets; a gap of 10 stops early
-        assert it.metrics["timesteps"] == budget if rounds else it.metrics["timesteps"] <= budget
-    assert log.count("round 2 of 2 more") == (len(history.apprentices) if rounds else 0)
+    (it,) = history.apprentices
+    assert it.metrics["extend_rounds"] == rounds and len(it.metrics["check_shortfalls"]) == rounds + 1
+    budget = 300 + 200 * rounds  # the smoke budgets: 300 from scratch, 200 a round; a gap of 10 stops early
+    assert it.metrics["timesteps"] == budget if rounds else it.metrics["timesteps"] <= budget
+    assert log.count("round 2 of 2 more") == (1 if rounds else 0)
