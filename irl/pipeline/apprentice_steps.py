@@ -15,7 +15,7 @@ from experts.episodes import Episodes, load_episodes
 from experts.policies import PolicySpec, Random, Saved, behaviour_digest
 from experts.seeding import Stream, apprentice_seed, derived_seed, episode_seeds
 from experts.training import EarlyStop, save_model, train
-from features import LinearReward, estimate_feature_expectations
+from features import FeatureExpectations, LinearReward, estimate_feature_expectations
 from irl.config import Config
 from irl.maths.shortfall import Shortfall, shortfall
 from irl.pipeline.freshness import Log
@@ -156,17 +156,17 @@ class ApprenticeSteps:
     def check_shortfall(self, index: int, round_: int, reward: LinearReward, model_file: Path) -> Shortfall:
         """The shortfall of the model in ``model_file`` under ``reward``, from check rollouts: the mu
         stream's seeds under a salt no mu estimate uses."""
-        seeds = episode_seeds(
-            Stream.MU_ROLLOUTS,
-            self.config.run.seed,
-            self.config.irl.mu_episodes,
-            salt=CHECK_SALT + 1000 * index + round_,
-        )
-        episodes = self.runner.run(Saved(model_file), seeds)
-        estimate = estimate_feature_expectations(
-            features_of(episodes, self.feature_map), self.config.features.gamma
-        )
+        _, estimate = self._roll_out(Saved(model_file), salt=CHECK_SALT + 1000 * index + round_)
         return shortfall(reward.w, self.mu_expert, self.mu_expert_stderr, estimate.mu, estimate.stderr)
+
+    def _roll_out(self, policy: PolicySpec, salt: int) -> tuple[Episodes, FeatureExpectations]:
+        """``irl.mu_episodes`` episodes of ``policy`` on the mu stream's seeds under ``salt``, and its mu."""
+        seeds = episode_seeds(
+            Stream.MU_ROLLOUTS, self.config.run.seed, self.config.irl.mu_episodes, salt=salt
+        )
+        episodes = self.runner.run(policy, seeds)
+        features = features_of(episodes, self.feature_map)
+        return episodes, estimate_feature_expectations(features, self.config.features.gamma)
 
     def estimate_mu(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """mu and its standard error of policy ``index`` (0: uniform random) from fresh rollouts, or from
@@ -183,12 +183,8 @@ class ApprenticeSteps:
             pending.mu_wall_s = 0.0
             pending.mu_episodes = load_episodes(shared / MU_EPISODES, "rerun `irl learn --force`")
             return np.asarray(record["mu"]), np.asarray(record["stderr"])
-        seeds = episode_seeds(Stream.MU_ROLLOUTS, run.seed, self.config.irl.mu_episodes, salt=index)
         started = time.perf_counter()
-        episodes = self.runner.run(policy, seeds)
-        estimate = estimate_feature_expectations(
-            features_of(episodes, self.feature_map), self.config.features.gamma
-        )
+        episodes, estimate = self._roll_out(policy, salt=index)
         pending.mu_wall_s = round(time.perf_counter() - started, 3)
         pending.mu_episodes = episodes
         record = {"mu": estimate.mu.tolist(), "stderr": estimate.stderr.tolist()}
