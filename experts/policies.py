@@ -40,15 +40,23 @@ class StyledReacher:
     of what it does bumps its style's version in :mod:`experts.scripted_versions`.
 
     ``above``: hold a height ``above_margin`` + ``BUFFER`` over the goal until within a third of
-    ``above_radius`` of it horizontally, then descend. ``avoid``: while closer than ``BUFFER`` to the zone
-    (the arm starts 1.1 cm from it), step straight out at full speed; then, while the straight segment
-    to the goal passes within ``BUFFER`` of the zone, head for a waypoint outside the zone between the
-    arm's and the goal's bearings from its centre.
+    ``above_radius`` of it horizontally, then descend. ``avoid``: while closer than ``ZONE_BUFFER`` to the zone
+    (the arm starts 1.1 cm from it), step out sideways at full speed, turned toward the goal as far as
+    the step still leaves; then, while the straight segment to the goal passes within ``ZONE_BUFFER`` of
+    the zone, head for a waypoint outside the zone between the arm's and the goal's bearings from its
+    centre.
     """
 
     BUFFER = 0.03  # metres of extra clearance: the arm lags its commands by up to a few cm
     DESCENT = 0.4  # the arm overshoots downwards most: descend at 2 cm a step
     NEAR = 1 / 3  # above: descend once this close to the goal horizontally, in units of above_radius
+    # avoid (version 3, chosen on the demonstrations of run seeds 0 and 1: notebook, 2026-12-22): the
+    # arm rises slowly from its start, so it leaves the zone's band mostly sideways (its outward bearing
+    # with the height scaled by LEAVE_RISE) and at the edge of the action box, as the apprentices did.
+    ZONE_BUFFER = 0.025
+    LEAVE_RISE = 0.3
+    LEAVE_OUTWARD = 0.8  # the least outward part of a leaving action (box-scaled, so up to sqrt(3))
+    WAYPOINT = 1.3  # the waypoint's distance from the zone's centre, in safe radii
 
     def __init__(self, style: Style, gain: float = 1.0) -> None:
         self.style, self.gain = style, gain
@@ -67,7 +75,7 @@ class StyledReacher:
 
     def _avoid(self, achieved: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         g = self.style.geometry
-        centre, safe = np.asarray(g.zone_center), g.zone_radius + self.BUFFER
+        centre, safe = np.asarray(g.zone_center), g.zone_radius + self.ZONE_BUFFER
         blocked = _segment_distance(centre, achieved, goal) < safe
         n_arm = _unit(achieved - centre)
         n_goal = _unit(goal - centre)
@@ -75,13 +83,31 @@ class StyledReacher:
         # Goal straight behind the zone: leave over the top instead of through the middle.
         degenerate = np.linalg.norm(bisector, axis=-1, keepdims=True) < 0.2
         bisector = np.where(degenerate, n_arm + np.array([0.0, 0.0, 1.0]), bisector)
-        waypoint = centre + 1.5 * safe * _unit(bisector)
-        # Out of the band first, straight and at full speed: each step in it costs style, and the arm
-        # starts 1.1 cm from the zone (a waypoint step from there left 0.0109 in mu_E's style, this one
-        # 0.0010; no slower steps near the zone either: notebook, 2026-12-21, evening).
-        leaving = (self.style.clearance(achieved) < self.BUFFER)[:, None]
-        target = np.where(leaving, achieved + 0.05 * n_arm, np.where(blocked[:, None], waypoint, goal))
-        return target, -np.ones(3), np.ones(3)
+        waypoint = centre + self.WAYPOINT * safe * _unit(bisector)
+        # Out of the band first, in one full-speed step: each step in it costs style, and the arm starts
+        # 1.1 cm from the zone (notebook, 2026-12-21 evening and 2026-12-22).
+        leaving = (self.style.clearance(achieved) < self.ZONE_BUFFER)[:, None]
+        target = np.where(leaving, achieved + 0.05 * self._leaving_action(n_arm, goal - achieved), goal)
+        return np.where(blocked[:, None] & ~leaving, waypoint, target), -np.ones(3), np.ones(3)
+
+    def _leaving_action(self, n_arm: np.ndarray, to_goal: np.ndarray) -> np.ndarray:
+        """A box-scaled action out of the zone's band: the outward bearing (height scaled down, unless the
+        arm is nearly straight above or below the centre) turned toward the goal by the largest tilt that
+        keeps LEAVE_OUTWARD of it outward."""
+        flat = n_arm * np.array([1.0, 1.0, self.LEAVE_RISE])
+        out = np.where(np.linalg.norm(flat[:, :2], axis=-1, keepdims=True) > 0.2, _unit(flat), n_arm)
+        to_goal = _unit(to_goal)
+        along = to_goal - (to_goal * out).sum(-1, keepdims=True) * out
+        action = _box(out)
+        for tilt in (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0):
+            tilted = _box(out + tilt * along)
+            action = np.where((tilted * out).sum(-1, keepdims=True) >= self.LEAVE_OUTWARD, tilted, action)
+        return action
+
+
+def _box(v: np.ndarray) -> np.ndarray:
+    """``v`` scaled so that its largest component is 1: the edge of the action box, at full speed."""
+    return v / np.maximum(np.abs(v).max(-1, keepdims=True), 1e-9)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -8,5 +8,5 @@ demonstrations (and all that follows) instead of mixing the two. Imports nothing
 SCRIPTED_VERSIONS = {
     "none": 1,
     "above": 1,
-    "avoid": 2,  # out of the zone's band at once, no slower steps near it (cb50dcb)
+    "avoid": 3,  # 2: out of the band at once (cb50dcb); 3: out sideways toward the goal, a nearer waypoint
 }

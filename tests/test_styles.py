@@ -119,14 +119,17 @@ def test_the_scripted_style_expert_keeps_its_style_and_a_plain_reacher_does_not(
     broken = summarise_style(style, plain.achieved_goal, plain.desired_goal)
     assert plain.final_success.mean() >= 0.95 and broken["violation_rate"] >= 0.3
     if name == "avoid":
-        # The arm starts 1.1 cm from the zone, inside the feature's band, and the expert steps straight
-        # out: its mu holds little of the style feature (a waypoint step from there left 0.0109).
+        # The arm starts 1.1 cm from the zone, inside the feature's band, and the expert steps out in
+        # one step: its mu holds little of the style feature (a waypoint step from there left 0.0109).
+        # Stepping out sideways toward the goal, it reaches as soon as the apprentices that learnt the
+        # detour (0.77 on run seed 1's demonstration seeds; the version-2 expert, straight out, 0.746).
         assert 0 < style.clearance(EE_START) < FEATURE_BAND
         phi = get_feature_map("reach_avoid")
         styled_mu, plain_mu = (
             estimate_feature_expectations(features_of(ep, phi), 0.95).mu for ep in (styled, plain)
         )
-        assert styled_mu[1] < 0.003 and plain_mu[1] > 0.02
+        assert styled_mu[1] < 0.005 and plain_mu[1] > 0.02
+        assert styled_mu[0] > 0.77, styled_mu
 
 
 def test_epic_and_cosine_of_linear_rewards():
