@@ -40,11 +40,11 @@ class StyledReacher:
     of what it does bumps its style's version in :mod:`experts.scripted_versions`.
 
     ``above``: hold a height ``above_margin`` + ``BUFFER`` over the goal until within a third of
-    ``above_radius`` of it horizontally, then descend. ``avoid``: while closer than ``ZONE_BUFFER`` to the zone
-    (the arm starts 1.1 cm from it), step out sideways at full speed, turned toward the goal as far as
-    the step still leaves; then, while the straight segment to the goal passes within ``ZONE_BUFFER`` of
-    the zone, head for a waypoint outside the zone between the arm's and the goal's bearings from its
-    centre.
+    ``above_radius`` of it horizontally, then descend. ``avoid``: while closer than ``ZONE_BUFFER`` to the
+    zone (the arm starts 1.1 cm from it), step out sideways at full speed, turned toward the goal as far
+    as the step still leaves; then, while the straight segment to the goal passes within ``ZONE_BUFFER``
+    of the zone, head for a waypoint outside the zone between the arm's and the goal's bearings
+    from its centre.
     """
 
     BUFFER = 0.03  # metres of extra clearance: the arm lags its commands by up to a few cm
