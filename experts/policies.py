@@ -92,8 +92,8 @@ class StyledReacher:
 
     def _leaving_action(self, n_arm: np.ndarray, to_goal: np.ndarray) -> np.ndarray:
         """A box-scaled action out of the zone's band: the outward bearing (height scaled down, unless the
-        arm is nearly straight above or below the centre) turned toward the goal by the largest tilt that
-        keeps LEAVE_OUTWARD of it outward."""
+        arm is nearly straight above or below the centre) turned toward the goal by the largest of a few
+        tilts that keeps LEAVE_OUTWARD of it outward."""
         flat = n_arm * np.array([1.0, 1.0, self.LEAVE_RISE])
         out = np.where(np.linalg.norm(flat[:, :2], axis=-1, keepdims=True) > 0.2, _unit(flat), n_arm)
         to_goal = _unit(to_goal)
