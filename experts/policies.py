@@ -47,7 +47,7 @@ class StyledReacher:
     from its centre.
     """
 
-    BUFFER = 0.03  # metres of extra clearance: the arm lags its commands by up to a few cm
+    BUFFER = 0.03  # above: metres of extra height, as the arm lags its commands by up to a few cm
     DESCENT = 0.4  # the arm overshoots downwards most: descend at 2 cm a step
     NEAR = 1 / 3  # above: descend once this close to the goal horizontally, in units of above_radius
     # avoid (version 3, chosen on the demonstrations of run seeds 0 and 1: notebook, 2026-12-22): the
@@ -95,7 +95,7 @@ class StyledReacher:
         arm is nearly straight above or below the centre) turned toward the goal by the largest of a few
         tilts that keeps LEAVE_OUTWARD of it outward."""
         flat = n_arm * np.array([1.0, 1.0, self.LEAVE_RISE])
-        out = np.where(np.linalg.norm(flat[:, :2], axis=-1, keepdims=True) > 0.2, _unit(flat), n_arm)
+        out = np.where(np.linalg.norm(n_arm[:, :2], axis=-1, keepdims=True) > 0.2, _unit(flat), n_arm)
         to_goal = _unit(to_goal)
         along = to_goal - (to_goal * out).sum(-1, keepdims=True) * out
         action = _box(out)
