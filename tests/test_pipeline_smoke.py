@@ -156,6 +156,7 @@ def test_a_report_edit_redraws_from_every_evaluated_path_without_reevaluating(sm
     assert "random pi^(0) included" in markdown and "apprentices pi^(1..n) only" in markdown
 
 
+@pytest.mark.slow  # 19 s of filming; tests/test_clips.py films an episode and writes a GIF in the fast suite
 def test_videos_film_each_policys_clips_and_0_leaves_them_out(smoke_run, tmp_path):
     smoke_run = own_copy(smoke_run, tmp_path)
     assert main(["report", "--run-dir", str(smoke_run), "--set", "report.videos=1"]) == 0
@@ -523,6 +524,7 @@ def test_the_yardstick_agent_learns_the_true_reward_up_to_scale(name):
     np.testing.assert_allclose(reward(achieved, desired) * scale, true, atol=1e-12)
 
 
+@pytest.mark.slow  # 23 s of process start-up; the shared first apprentice is checked in the fast suite
 def test_methods_side_by_side_give_the_histories_of_a_sequential_run(smoke_run, tmp_path, capsys):
     """[compute] method_processes = 2: the methods learn in two processes after their shared first
     apprentice; every iteration (w, mu, the apprentice's training) and mixture is the sequential one."""
@@ -559,6 +561,7 @@ def _status(run):
     return done.stderr.strip().splitlines()
 
 
+@pytest.mark.slow  # 18 s: three evaluations and a report of the smoke run
 def test_an_apprentice_outside_its_mixture_is_scored_on_its_mu_episodes_unless_all_are_asked(
     smoke_run, tmp_path
 ):

@@ -310,6 +310,7 @@ def test_an_sbx_warm_start_copies_the_networks_and_refuses_other_shapes_or_backe
         _apprentice(torch_settings, init_from=tmp_path / "first.zip")
 
 
+@pytest.mark.slow  # 15 s of worker start-up; test_envs checks workers with an SB3 model
 def test_an_sbx_model_acts_the_same_in_rollout_workers_as_in_this_process(tmp_path):
     from experts.policies import Saved
     from experts.rollouts import RolloutRunner
