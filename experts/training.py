@@ -66,6 +66,7 @@ class AgentSettings:
     backend: str = "sb3"
     train_freq: int = 1  # env steps between updates, and gradient steps in each (one batched call in sbx)
     gradient_steps: int = -1  # gradient steps in each update instead; -1: train_freq's
+    target_entropy_per_dim: float = -1.0  # SAC, TQC, CrossQ: their entropy target over the action size
 
     @property
     def updates(self) -> int:
@@ -74,7 +75,10 @@ class AgentSettings:
 
     @property
     def learner(self) -> str:
-        return learner_name(self.backend, self.algo, self.train_freq, self.updates)
+        name = learner_name(self.backend, self.algo, self.train_freq, self.updates)
+        if self.target_entropy_per_dim != -1.0:
+            name += f", entropy target {self.target_entropy_per_dim:g} per action dimension"
+        return name
 
 
 @dataclass(frozen=True)
@@ -193,6 +197,8 @@ def build_model(
     torch.set_num_threads(1)  # one thread is fastest for these small networks, and deterministic
     entropy = settings.algo in ENTROPY_ALGORITHMS
     extra: dict[str, Any] = {} if settings.algo == "crossq" else {"tau": settings.tau}  # no target nets
+    if entropy and settings.target_entropy_per_dim != -1.0:  # -1: the library's own, "auto"
+        extra["target_entropy"] = settings.target_entropy_per_dim * env.action_space.shape[0]
     if settings.backend == "sb3":
         extra["device"] = "cpu"
     return cls(

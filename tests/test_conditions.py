@@ -1,6 +1,8 @@
 """Conditions the demonstrations never saw: drawn start states, joint angles in the observation, and the
 learners (TD3, DDPG, SAC, TQC) a recovered reward trains, all on the real simulator."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -27,7 +29,7 @@ from experts.training import (
 )
 from features import get_feature_map
 from features.styles import Style
-from tests.conftest import TINY, sampled_rewards
+from tests.conftest import CONFIGS, TINY, sampled_rewards
 
 BOX = StartBox((-0.08, -0.10, 0.12), (0.12, 0.10, 0.28))
 
@@ -161,6 +163,24 @@ def test_each_learner_builds_relabels_with_the_learned_reward_and_loads(
         "desired_goal": np.full((2, 3), 0.1, np.float32),
     }
     np.testing.assert_allclose(SB3Policy(loaded)(obs), SB3Policy(model)(obs), atol=1e-6)
+
+
+def test_joint_controls_entropy_target_reaches_its_learner_alone_and_names_it():
+    """[transfer] joint_target_entropy_per_dim: in joint control SAC/TQC/CrossQ get that target per action
+    dimension (7 joints: 7 times it) and the learner's name says so; elsewhere the library's own."""
+    from irl.config import load_config
+    from irl.pipeline.wiring import transfer_settings
+
+    config = load_config(CONFIGS / "reach_avoid.toml", ["transfer.joint_target_entropy_per_dim=-2"])
+    joints, own = (transfer_settings(config, env) for env in ("PandaReachJoints-v3", "PandaReach-v3"))
+    assert joints.target_entropy_per_dim == -2.0 and own.target_entropy_per_dim == -1.0
+    assert joints.learner.endswith(", entropy target -2 per action dimension")
+    assert "entropy" not in own.learner
+    tiny = AgentSettings(**{**TINY, "algo": "tqc", "backend": "sbx", "target_entropy_per_dim": -2.0})
+    env = training_env(EnvSettings("PandaReachJoints-v3", 20, Stream.TRANSFER_TRAIN, 0))
+    assert build_model(tiny, env, seed=0).target_entropy == pytest.approx(-14.0)
+    plain = dataclasses.replace(tiny, target_entropy_per_dim=-1.0)
+    assert build_model(plain, env, seed=0).target_entropy == pytest.approx(-7.0)  # the library's "auto"
 
 
 def test_entropy_learners_add_no_action_noise():

@@ -34,6 +34,14 @@ def test_defaults_round_trip_through_toml(write_config):
             "transfer.joint_algo = 'ddpg' is not",
         ),
         (
+            "[transfer]\njoint_target_entropy_per_dim = -2\nalgo = 'td3'",
+            "transfer.joint_target_entropy_per_dim is an entropy target, and 'td3', the learner in joint",
+        ),
+        (
+            "[transfer]\njoint_target_entropy_per_dim = 0",
+            "transfer.joint_target_entropy_per_dim = 0.0 is invalid",
+        ),
+        (
             "[transfer]\njoint_algo = 'ppo'",
             "transfer.joint_algo = 'ppo' is invalid; expected '' or one of td3",
         ),

@@ -165,6 +165,7 @@ def test_joint_controls_own_learner_is_a_new_agent_there_only():
             "transfer.joint_net_arch=[]",
             "transfer.joint_gradient_steps=-1",
             "transfer.joint_reward_scale=1",
+            "transfer.joint_target_entropy_per_dim=-1",
         ]
         config = load_config(CONFIGS / "reach_avoid.toml", [*unset, *overrides])
         return _agent_key(config, _Agent("true-reward", np.array([1.0, 0.0])), env_id, None)
@@ -176,6 +177,8 @@ def test_joint_controls_own_learner_is_a_new_agent_there_only():
     assert key(joints, "transfer.joint_algo=tqc", "transfer.joint_net_arch=[256, 256]") == key(joints)
     assert key(joints, "transfer.joint_reward_scale=10") != key(joints)
     assert key("PandaReach-v3", "transfer.joint_reward_scale=10") == key("PandaReach-v3")
+    assert key(joints, "transfer.joint_target_entropy_per_dim=-2") != key(joints)
+    assert key("PandaReach-v3", "transfer.joint_target_entropy_per_dim=-2") == key("PandaReach-v3")
 
 
 def test_a_new_scripted_controller_makes_the_expert_and_what_follows_stale(learned_run, capsys, monkeypatch):

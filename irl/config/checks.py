@@ -6,7 +6,7 @@ import numpy as np
 from common.errors import UserError
 from features.maps import MAP_STYLE, READABLE_ENVS
 from features.styles import GOAL_HIGH, GOAL_LOW
-from irl.config.sections import LEARNER_ALGOS, SAME_LEARNER_METHODS, Config
+from irl.config.sections import ENTROPY_ALGORITHMS, LEARNER_ALGOS, SAME_LEARNER_METHODS, Config
 
 
 def check_across_sections(config: Config, source: str) -> None:
@@ -32,6 +32,13 @@ def _check_learners(config: Config, source: str) -> None:
     ]
     if config.transfer.joint_algo:
         pairs.append(("transfer.joint_algo", config.transfer.joint_algo, *apprentice_backend))
+    joint_algo = config.transfer.joint_algo or config.transfer.algo
+    if config.transfer.joint_target_entropy_per_dim != -1.0 and joint_algo not in ENTROPY_ALGORITHMS:
+        raise UserError(
+            f"{source}: transfer.joint_target_entropy_per_dim is an entropy target, and {joint_algo!r}, the "
+            f"learner in joint control, has none; set transfer.joint_algo to one of "
+            f"{', '.join(ENTROPY_ALGORITHMS)} or leave the target at -1"
+        )
     if config.expert.algo != "scripted":
         pairs.append(("expert.algo", config.expert.algo, "expert.backend", config.expert.backend))
     for algo_key, algo, backend_key, backend in pairs:

@@ -16,6 +16,8 @@ SUPPORTED_ENVS = ("PandaReach-v3", "PandaReachDense-v3")
 # experts.learners' registry, each with HER: which algorithms each backend (library) has.
 LEARNER_ALGOS = {"sb3": ("td3", "ddpg", "sac", "tqc"), "sbx": ("td3", "sac", "tqc", "crossq")}
 RL_ALGOS = ("td3", "ddpg", "sac", "tqc", "crossq")
+#: The learners with an entropy target: experts.learners' ENTROPY_ALGORITHMS (not imported here).
+ENTROPY_ALGORITHMS = ("sac", "tqc", "crossq")
 HER_STRATEGIES = ("future", "final", "episode")
 NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
 TRANSFER_REWARDS = ("mean", "largest-lambda", "last")
@@ -342,6 +344,13 @@ class TransferConfig:
         "in joint control every fresh agent's reward (each method's w, the yardstick's w*, AIRL's) times "
         "this: the same rewards, on another scale for the learner's entropy bonus and critic; 1: as they are",
     )
+    joint_target_entropy_per_dim: float = spec(
+        -1.0,
+        "a number < 0",
+        lambda v: v < 0,
+        "in joint control the entropy target of SAC, TQC and CrossQ, per action dimension; -1: their own "
+        "(minus the action dimension); lower keeps the learner's policy nearer its mean",
+    )
     joint_angles: bool = spec(
         False,
         "true or false",
@@ -384,13 +393,14 @@ class TransferConfig:
     )
 
     def learner_in(self, env_id: str) -> dict[str, Any]:
-        """algo, net_arch, gradient_steps and reward_scale of the fresh agents in ``env_id``, as set: in
-        joint control the joint_ keys that are set replace them."""
+        """algo, net_arch, gradient_steps, reward_scale and target_entropy_per_dim of the fresh agents in
+        ``env_id``, as set: in joint control the joint_ keys that are set replace them."""
         values = {
             "algo": self.algo,
             "net_arch": self.net_arch,
             "gradient_steps": self.gradient_steps,
             "reward_scale": 1.0,
+            "target_entropy_per_dim": -1.0,
         }
         if env_id in JOINT_CONTROL_ENVS:
             own = {
@@ -398,6 +408,7 @@ class TransferConfig:
                 "net_arch": self.joint_net_arch,
                 "gradient_steps": self.joint_gradient_steps,
                 "reward_scale": self.joint_reward_scale,
+                "target_entropy_per_dim": self.joint_target_entropy_per_dim,
             }
             values |= {key: value for key, value in own.items() if value not in ("", [], -1)}
         return values

@@ -96,6 +96,7 @@ _LATER_KEYS = {
     "net_arch": [],
     "gradient_steps": -1,
     "reward_scale": 1.0,
+    "target_entropy_per_dim": -1.0,
 }
 #: The same for [apprentice] keys: the learner's library and update rhythm.
 _LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1, "gradient_steps": -1}

@@ -27,10 +27,13 @@ def agent_settings(section: AgentConfig, gamma: float) -> "AgentSettings":
     """The learner settings of an [expert] or [apprentice] section, with the run's one gamma."""
     from experts.training import AgentSettings
 
-    keys = {f.name for f in dataclasses.fields(AgentSettings)} - {"gamma", "net_arch"}
+    keys = {f.name for f in dataclasses.fields(AgentSettings)} - {"gamma", "net_arch", *TRANSFER_ONLY}
     values = {key: getattr(section, key) for key in keys}
     return AgentSettings(**values, gamma=gamma, net_arch=tuple(section.net_arch))
 
+
+#: AgentSettings fields that only [transfer] sets (no [expert] or [apprentice] key holds them).
+TRANSFER_ONLY = ("target_entropy_per_dim",)
 
 #: The stages that train RL agents, and which section's learner trains them.
 LEARNER_SECTIONS = {
@@ -53,6 +56,7 @@ def transfer_settings(config: Config, env_id: str) -> "AgentSettings":
         learning_rate=cfg.learning_rate,
         net_arch=tuple(own["net_arch"] or apprentice.net_arch),
         gradient_steps=apprentice.gradient_steps if own["gradient_steps"] == -1 else own["gradient_steps"],
+        target_entropy_per_dim=own["target_entropy_per_dim"],
     )
 
 
