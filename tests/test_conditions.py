@@ -181,10 +181,6 @@ def test_joint_controls_entropy_target_reaches_its_learner_alone_and_names_it():
     assert build_model(tiny, env, seed=0).target_entropy == pytest.approx(-14.0)
     plain = dataclasses.replace(tiny, target_entropy_per_dim=-1.0)
     assert build_model(plain, env, seed=0).target_entropy == pytest.approx(-7.0)  # the library's "auto"
-    from experts.learners import ENTROPY_ALGORITHMS
-    from irl.config.sections import ENTROPY_ALGORITHMS as CHECKED  # the config check's own copy
-
-    assert CHECKED == ENTROPY_ALGORITHMS
 
 
 def test_entropy_learners_add_no_action_noise():

@@ -104,8 +104,9 @@ def test_a_goal_region_with_the_style_must_still_hold_goals(write_config):
 
 def test_the_configs_learner_table_is_the_learner_registrys():
     """irl.config keeps its own copy (it must not import torch) of what experts.learners builds."""
-    from experts.learners import SB3_ALGOS, SBX_ALGOS
-    from irl.config.sections import LEARNER_ALGOS, RL_ALGOS
+    from experts import learners
+    from irl.config.sections import ENTROPY_ALGORITHMS, LEARNER_ALGOS, RL_ALGOS
 
-    assert LEARNER_ALGOS == {"sb3": SB3_ALGOS, "sbx": SBX_ALGOS}
-    assert set(RL_ALGOS) == set(SB3_ALGOS) | set(SBX_ALGOS)
+    assert LEARNER_ALGOS == {"sb3": learners.SB3_ALGOS, "sbx": learners.SBX_ALGOS}
+    assert set(RL_ALGOS) == set(learners.SB3_ALGOS) | set(learners.SBX_ALGOS)
+    assert ENTROPY_ALGORITHMS == learners.ENTROPY_ALGORITHMS

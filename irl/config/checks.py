@@ -6,7 +6,13 @@ import numpy as np
 from common.errors import UserError
 from features.maps import MAP_STYLE, READABLE_ENVS
 from features.styles import GOAL_HIGH, GOAL_LOW
-from irl.config.sections import ENTROPY_ALGORITHMS, LEARNER_ALGOS, SAME_LEARNER_METHODS, Config
+from irl.config.sections import (
+    ENTROPY_ALGORITHMS,
+    JOINT_CONTROL_ENVS,
+    LEARNER_ALGOS,
+    SAME_LEARNER_METHODS,
+    Config,
+)
 
 
 def check_across_sections(config: Config, source: str) -> None:
@@ -24,7 +30,8 @@ def check_across_sections(config: Config, source: str) -> None:
 
 def _check_learners(config: Config, source: str) -> None:
     """Each learner's algorithm exists in its backend: sbx has no DDPG for dict observations, SB3 no
-    CrossQ. The transfer agents use [apprentice] backend with [transfer] algo (and joint_algo)."""
+    CrossQ. The transfer agents use [apprentice] backend with [transfer] algo (and joint_algo); an entropy
+    target in joint control needs a learner there that has one."""
     apprentice_backend = ("apprentice.backend", config.apprentice.backend)
     pairs = [
         ("apprentice.algo", config.apprentice.algo, *apprentice_backend),
@@ -32,13 +39,6 @@ def _check_learners(config: Config, source: str) -> None:
     ]
     if config.transfer.joint_algo:
         pairs.append(("transfer.joint_algo", config.transfer.joint_algo, *apprentice_backend))
-    joint_algo = config.transfer.joint_algo or config.transfer.algo
-    if config.transfer.joint_target_entropy_per_dim != -1.0 and joint_algo not in ENTROPY_ALGORITHMS:
-        raise UserError(
-            f"{source}: transfer.joint_target_entropy_per_dim is an entropy target, and {joint_algo!r}, the "
-            f"learner in joint control, has none; set transfer.joint_algo to one of "
-            f"{', '.join(ENTROPY_ALGORITHMS)} or leave the target at -1"
-        )
     if config.expert.algo != "scripted":
         pairs.append(("expert.algo", config.expert.algo, "expert.backend", config.expert.backend))
     for algo_key, algo, backend_key, backend in pairs:
@@ -48,6 +48,13 @@ def _check_learners(config: Config, source: str) -> None:
                 f"{source}: {algo_key} = {algo!r} is not a learner of {backend_key} = {backend!r} (it has "
                 f"{', '.join(LEARNER_ALGOS[backend])}); set {backend_key} = {other!r} or another algo"
             )
+    joint = config.transfer.learner_in(JOINT_CONTROL_ENVS[0])
+    if joint["target_entropy_per_dim"] != -1.0 and (joint_algo := joint["algo"]) not in ENTROPY_ALGORITHMS:
+        raise UserError(
+            f"{source}: transfer.joint_target_entropy_per_dim is an entropy target, and {joint_algo!r}, the "
+            f"learner in joint control, has none; set transfer.joint_algo to one of "
+            f"{', '.join(ENTROPY_ALGORITHMS)} or leave the target at -1"
+        )
 
 
 def _check_same_learner_peers(config: Config, source: str) -> None:

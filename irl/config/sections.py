@@ -16,7 +16,7 @@ SUPPORTED_ENVS = ("PandaReach-v3", "PandaReachDense-v3")
 # experts.learners' registry, each with HER: which algorithms each backend (library) has.
 LEARNER_ALGOS = {"sb3": ("td3", "ddpg", "sac", "tqc"), "sbx": ("td3", "sac", "tqc", "crossq")}
 RL_ALGOS = ("td3", "ddpg", "sac", "tqc", "crossq")
-#: The learners with an entropy target: experts.learners' ENTROPY_ALGORITHMS (not imported here).
+# experts.learners' too: the learners with an entropy target.
 ENTROPY_ALGORITHMS = ("sac", "tqc", "crossq")
 HER_STRATEGIES = ("future", "final", "episode")
 NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
