@@ -1,8 +1,11 @@
 """Policies as batched, deterministic callables: obs dict of (n, dim) arrays -> actions (n, 3)."""
 
+import contextlib
 import functools
 import hashlib
+import random
 import zipfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -133,6 +136,21 @@ class UniformRandom:
         return self.rng.uniform(-1.0, 1.0, size=(n, self.action_dim)).astype(np.float32)
 
 
+@contextlib.contextmanager
+def _global_random_state_kept() -> Iterator[None]:
+    """Leave Python's, numpy's and torch's global generators as they were: SB3's load reseeds them with
+    the saved model's seed, and a learner training in this process draws from them (HER's goals, TD3's
+    noise). A check's rollouts load the model here with one rollout worker and in the workers with more,
+    so without this ``[compute] workers`` would change what the learner learns."""
+    states = random.getstate(), np.random.get_state(), torch.get_rng_state()
+    try:
+        yield
+    finally:
+        random.setstate(states[0])
+        np.random.set_state(states[1])
+        torch.set_rng_state(states[2])
+
+
 class SB3Policy:
     """A saved SB3 or sbx model acting deterministically: ``model.predict(obs, deterministic=True)``,
     leaner.
@@ -154,7 +172,8 @@ class SB3Policy:
         """Load ``path``; with ``like`` (an env) its spaces must match the model's."""
         from experts.training import load_model
 
-        return cls(load_model(path, like))
+        with _global_random_state_kept():
+            return cls(load_model(path, like))
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         if self.jax:
@@ -185,7 +204,8 @@ class FlatInputSB3Policy(SB3Policy):
         errors = []
         for algo in (PPO, SAC):
             try:
-                return cls(algo.load(path, device="cpu"))
+                with _global_random_state_kept():
+                    return cls(algo.load(path, device="cpu"))
             except Exception as exc:  # noqa: BLE001  (SB3 raises many types for a wrong class or a bad file)
                 errors.append(exc)
         raise UserError(

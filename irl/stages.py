@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 from irl.config import Config, section_toml
 from irl.pipeline.freshness import StageFiles
 from irl.pipeline.rundir import RunPaths
-from irl.pipeline.wiring import demo_source_files, scripted_version
+from irl.pipeline.wiring import demo_source_files, expert_code_version
 
 if TYPE_CHECKING:
     from irl.pipeline.job import StageJob
@@ -164,7 +164,7 @@ STAGES: tuple[Stage, ...] = (
         outputs=_expert_files,
         target="expert/metrics.json",
         extra_inputs=lambda config, paths: demo_source_files(config),
-        code_version=scripted_version,
+        code_version=expert_code_version,
     ),
     Stage(
         "task-only",

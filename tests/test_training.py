@@ -109,6 +109,28 @@ def test_a_periodic_check_scores_every_so_many_steps_and_ends_training_at_its_ta
     assert [c["timesteps"] for c in metrics["checks"]] == [100, 200, 300]
 
 
+def test_a_check_that_loads_the_model_in_this_process_leaves_what_it_learns_unchanged(tmp_path):
+    """With one rollout worker a check loads the saved model in the learner's own process, with more in
+    the workers: SB3's load reseeds the global generators that HER and TD3 draw from, so the load must
+    not reach them, or ``[compute] workers`` would change the expert."""
+    settings = AgentSettings(algo="td3", **{**TINY, "timesteps": 300})
+    expert_env = EnvSettings("PandaReach-v3", 50, Stream.EXPERT_TRAIN, 0)
+    path = tmp_path / "check.zip"
+
+    def trained_with(act):
+        def score(model):
+            save_model(model, path)
+            if act:
+                SB3Policy.load(path)  # as a check's rollouts in this process do
+            return 0.0
+
+        model, _ = train(settings, expert_env, check=PeriodicCheck(120, score, 1.0))
+        return [p.detach().clone() for p in model.policy.parameters()]
+
+    for loaded, only_saved in zip(trained_with(True), trained_with(False), strict=True):
+        torch.testing.assert_close(loaded, only_saved, rtol=0, atol=0)
+
+
 @pytest.mark.parametrize("algo", ["td3", "ddpg"])
 def test_the_lean_policy_call_acts_exactly_as_sb3_predict(algo):
     from experts.training import build_model, training_env

@@ -89,15 +89,21 @@ def stage_learner(stage: str, config: Config) -> str | None:
     return f"{name}, {demos} demonstrations in each buffer" if demos else name
 
 
-def scripted_version(config: Config) -> str | None:
-    """The scripted expert's controller version, where above 1 (the expert stage's parameter file)."""
+def expert_code_version(config: Config) -> str | None:
+    """What the expert stage computes with besides its config (a line of its parameter file): the
+    scripted controller's version, where above 1; for a trained expert whose periodic checks roll out
+    in its own process (one rollout worker), that they no longer reseed its learner (2026-12-22), so
+    older run folders where they did retrain. Elsewhere nothing: those folders stay up to date."""
     from experts.scripted_versions import SCRIPTED_VERSIONS
 
-    if config.expert.algo != "scripted" or config.demos.imported:
+    cfg = config.expert
+    if config.demos.imported:
         return None
-    style = config.expert.style
-    version = SCRIPTED_VERSIONS[style]
-    return None if version == 1 else f"scripted {style} controller, version {version}"
+    if cfg.algo != "scripted":
+        in_process = config.compute.workers == 1 and cfg.check_every > 0
+        return "checks in this process leave the learner's random state alone" if in_process else None
+    version = SCRIPTED_VERSIONS[cfg.style]
+    return None if version == 1 else f"scripted {cfg.style} controller, version {version}"
 
 
 def feature_map_of(config: Config) -> FeatureMap:
