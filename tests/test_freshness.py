@@ -181,10 +181,11 @@ def test_joint_controls_own_learner_is_a_new_agent_there_only():
     assert key("PandaReach-v3", "transfer.joint_target_entropy_per_dim=-2") == key("PandaReach-v3")
 
 
-def test_a_trained_experts_checks_in_its_own_process_are_a_line_of_its_parameters():
+def test_a_trained_experts_checks_are_a_line_of_its_parameters_on_any_worker_count():
     """Since its checks stopped reseeding the learner, a trained expert checked in its own process (one
-    rollout worker) learns otherwise: such run folders retrain it; with workers, or no checks, or a
-    scripted expert, nothing changed and nothing is stale."""
+    rollout worker) learns otherwise: run folders of a trained expert with checks retrain it, on any
+    worker count, so that [compute] still never reruns a stage; a scripted expert, or one without
+    checks, is not stale."""
     from irl.config import load_config
     from irl.stages import STAGES
 
@@ -193,11 +194,11 @@ def test_a_trained_experts_checks_in_its_own_process_are_a_line_of_its_parameter
     def params(*overrides):
         return expert.parameters(load_config(CONFIGS / "reach.toml", list(overrides)))
 
-    line = "\n# checks in this process leave the learner's random state alone\n"
+    line = "\n# checks leave the learner's random state alone\n"
     assert params("compute.workers=1").endswith(line)
-    assert line not in params("compute.workers=2")
-    assert line not in params("compute.workers=1", "expert.check_every=0")
-    assert line not in params("compute.workers=1", "expert.algo=scripted")
+    assert params("compute.workers=1") == params("compute.workers=2")
+    assert line not in params("expert.check_every=0")
+    assert line not in params("expert.algo=scripted")
 
 
 def test_a_new_scripted_controller_makes_the_expert_and_what_follows_stale(learned_run, capsys, monkeypatch):

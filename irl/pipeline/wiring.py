@@ -91,17 +91,17 @@ def stage_learner(stage: str, config: Config) -> str | None:
 
 def expert_code_version(config: Config) -> str | None:
     """What the expert stage computes with besides its config (a line of its parameter file): the
-    scripted controller's version, where above 1; for a trained expert whose periodic checks roll out
-    in its own process (one rollout worker), that they no longer reseed its learner (2026-12-22), so
-    older run folders where they did retrain. Elsewhere nothing: those folders stay up to date."""
+    scripted controller's version, where above 1; for a trained expert with periodic checks, that a
+    check no longer reseeds its learner (2026-12-22: with one rollout worker it did), so older run
+    folders retrain it. On every worker count alike, so that ``[compute]`` still never reruns a stage.
+    Elsewhere nothing: those folders stay up to date."""
     from experts.scripted_versions import SCRIPTED_VERSIONS
 
     cfg = config.expert
     if config.demos.imported:
         return None
     if cfg.algo != "scripted":
-        in_process = config.compute.workers == 1 and cfg.check_every > 0
-        return "checks in this process leave the learner's random state alone" if in_process else None
+        return "checks leave the learner's random state alone" if cfg.check_every > 0 else None
     version = SCRIPTED_VERSIONS[cfg.style]
     return None if version == 1 else f"scripted {cfg.style} controller, version {version}"
 
