@@ -141,7 +141,9 @@ def _global_random_state_kept() -> Iterator[None]:
     """Leave Python's, numpy's and torch's global generators as they were: SB3's load reseeds them with
     the saved model's seed, and a learner training in this process draws from them (HER's goals, TD3's
     noise). A check's rollouts load the model here with one rollout worker and in the workers with more,
-    so without this ``[compute] workers`` would change what the learner learns."""
+    so without this ``[compute] workers`` would change what the learner learns. A warm start
+    (``experts.training.start_from_policy``) loads without it, in the learner's process on any worker
+    count: its draws follow the saved model's seed, as every warm-started apprentice's always have."""
     states = random.getstate(), np.random.get_state(), torch.get_rng_state()
     try:
         yield
