@@ -298,3 +298,32 @@ def greedy_actions(policy: Any, obs: dict[str, np.ndarray]) -> np.ndarray:
     flat, _ = policy.prepare_obs(obs)
     actions = np.asarray(policy._predict(flat, deterministic=True), dtype=np.float32)
     return policy.unscale_action(np.clip(actions, -1.0, 1.0))
+
+
+def critic_values(model: BaseAlgorithm, obs: dict[str, np.ndarray], actions: np.ndarray) -> np.ndarray:
+    """The model's own estimate of the return of each row's action (in its action box) from its
+    observation: the mean over its critics, and over TQC's quantiles, as its actor's loss reads them."""
+    scaled = model.policy.scale_action(np.asarray(actions, dtype=np.float32))
+    if not is_jax(model):
+        observation, _ = model.policy.obs_to_tensor(obs)
+        with torch.no_grad():
+            values = model.critic(observation, torch.as_tensor(scaled))
+        if isinstance(values, tuple):  # TD3, DDPG, SAC: one (n, 1) per critic; TQC: (n, critics, quantiles)
+            values = torch.cat(values, dim=1)
+        return values.reshape(len(scaled), -1).mean(dim=1).numpy()
+    import jax
+
+    flat, _ = model.policy.prepare_obs(obs)
+    rngs = {"dropout": jax.random.PRNGKey(0)}  # no learner here sets a dropout rate
+    per_critic = []
+    for name, state in _train_states(model):
+        if not name.startswith("qf"):
+            continue
+        if hasattr(state, "batch_stats"):  # CrossQ: batch norm, with its running statistics
+            variables = {"params": state.params, "batch_stats": state.batch_stats}
+            out = np.asarray(state.apply_fn(variables, flat, scaled, rngs=rngs, train=False))
+        else:
+            out = np.asarray(state.apply_fn(state.params, flat, scaled, rngs=rngs))
+        # TD3, SAC, CrossQ: (critics, n, 1), all critics in one state; TQC: (n, quantiles) per critic
+        per_critic.append(out.mean(axis=(0, 2)) if out.ndim == 3 else out.mean(axis=1))
+    return np.mean(per_critic, axis=0).astype(np.float32)

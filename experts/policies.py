@@ -15,7 +15,7 @@ import torch
 
 from common.errors import UserError
 from common.files import file_digest
-from experts.learners import NETWORKS_DIGEST, greedy_actions, is_jax
+from experts.learners import NETWORKS_DIGEST, critic_values, greedy_actions, is_jax
 from features.styles import Style
 
 
@@ -161,26 +161,39 @@ class SB3Policy:
     rollout that is a tenth of the time. Eval mode is set once here (the MLPs of TD3 and DDPG have no
     dropout or batch norm, so the mode never changes an action); the arithmetic is predict's own. An sbx
     model's jitted actor reads the flattened numpy observation, as in sbx's ``predict``.
+
+    With ``hold``, a row's action is 0 (panda-gym's "stay": no change of the arm's target) wherever the
+    model's own critic rates staying at least as high as its greedy action. Where the reward is flat, at
+    the goal, nothing in the actor's loss pins its action, and in joint control it wanders through the
+    arm's null space and out (notebook, 2026-12-22); the critic's own comparison stops it there.
     """
 
-    def __init__(self, model) -> None:  # noqa: ANN001  (any SB3 or sbx off-policy algorithm)
+    def __init__(self, model, hold: bool = False) -> None:  # noqa: ANN001  (any SB3 or sbx off-policy algorithm)
         self.model = model
         self.policy = model.policy
         self.policy.set_training_mode(False)
         self.jax = is_jax(model)
+        self.hold = hold
 
     @classmethod
-    def load(cls, path: Path, like: Any = None) -> "SB3Policy":
+    def load(cls, path: Path, like: Any = None, hold: bool = False) -> "SB3Policy":
         """Load ``path``; with ``like`` (an env) its spaces must match the model's."""
         from experts.training import load_model
 
         with _global_random_state_kept():
-            return cls(load_model(path, like))
+            return cls(load_model(path, like), hold)
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         if self.jax:
-            return greedy_actions(self.policy, obs)
-        return self._act({key: torch.as_tensor(value) for key, value in obs.items()})
+            actions = greedy_actions(self.policy, obs)
+        else:
+            actions = self._act({key: torch.as_tensor(value) for key, value in obs.items()})
+        return self._held(obs, actions) if self.hold else actions
+
+    def _held(self, obs: dict[str, np.ndarray], actions: np.ndarray) -> np.ndarray:
+        stay = np.zeros_like(actions)
+        staying_is_as_good = critic_values(self.model, obs, stay) >= critic_values(self.model, obs, actions)
+        return np.where(staying_is_as_good[:, None], stay, actions)
 
     def _act(self, observation: Any) -> np.ndarray:
         with torch.no_grad():
@@ -267,14 +280,16 @@ class Random:
 
 @dataclass(frozen=True)
 class Saved:
-    """A saved SB3 model, checked against the spaces of ``like`` (an env) when built."""
+    """A saved SB3 model, checked against the spaces of ``like`` (an env) when built; with ``hold``, it
+    stays where its critic rates staying as high (:class:`SB3Policy`)."""
 
     path: Path
+    hold: bool = False
 
     def build(self, chunk: int, like: Any = None) -> Policy:
         # Keyed by content: a model file rewritten within one mtime tick, or copied over with its old
         # mtime, must not be served from the cache.
-        return _cached_model(self.path, file_digest(self.path), like)
+        return _cached_model(self.path, file_digest(self.path), like, self.hold)
 
 
 @dataclass(frozen=True)
@@ -331,8 +346,8 @@ def behaviour_digest(path: Path) -> str | None:
 
 
 @functools.lru_cache(maxsize=8)
-def _cached_model(path: Path, digest: str | None, like: Any) -> SB3Policy:
-    return SB3Policy.load(path, like)
+def _cached_model(path: Path, digest: str | None, like: Any, hold: bool) -> SB3Policy:
+    return SB3Policy.load(path, like, hold)
 
 
 @functools.lru_cache(maxsize=4)

@@ -15,7 +15,7 @@ from experts.envs import (
     make_env,
     unreachable_corner,
 )
-from experts.learners import SB3_ALGOS, learner_class
+from experts.learners import SB3_ALGOS, critic_values, learner_class
 from experts.policies import SB3Policy
 from experts.rollouts import RolloutRunner
 from experts.seeding import Stream
@@ -163,6 +163,36 @@ def test_each_learner_builds_relabels_with_the_learned_reward_and_loads(
         "desired_goal": np.full((2, 3), 0.1, np.float32),
     }
     np.testing.assert_allclose(SB3Policy(loaded)(obs), SB3Policy(model)(obs), atol=1e-6)
+    _check_hold(loaded)
+
+
+def _check_hold(model):
+    """With ``hold`` a row's action is 0 exactly where the model's own critic rates 0 at least as high
+    as the greedy action; elsewhere the greedy action stands."""
+    rng = np.random.default_rng(0)
+    obs = {
+        "observation": rng.normal(0.0, 0.5, (64, 13)).astype(np.float32),
+        "achieved_goal": rng.uniform(-0.15, 0.3, (64, 3)).astype(np.float32),
+        "desired_goal": rng.uniform(-0.15, 0.3, (64, 3)).astype(np.float32),
+    }
+    greedy = SB3Policy(model)(obs)
+    staying, acting = critic_values(model, obs, np.zeros_like(greedy)), critic_values(model, obs, greedy)
+    assert staying.shape == acting.shape == (64,) and np.isfinite([staying, acting]).all()
+    stays = staying >= acting
+    assert 0 < stays.sum() < 64, stays.sum()  # this batch takes both branches
+    np.testing.assert_array_equal(SB3Policy(model, hold=True)(obs), np.where(stays[:, None], 0.0, greedy))
+
+
+def test_a_models_critic_value_is_the_mean_of_its_critics():
+    import torch
+
+    env = training_env(EnvSettings("PandaReachJoints-v3", 20, Stream.TRANSFER_TRAIN, 0))
+    model = build_model(AgentSettings(algo="td3", **TINY), env, seed=0)
+    obs = {key: np.stack([space.sample() for _ in range(5)]) for key, space in env.observation_space.items()}
+    actions = np.stack([env.action_space.sample() for _ in range(5)])
+    with torch.no_grad():
+        q1, q2 = model.critic(model.policy.obs_to_tensor(obs)[0], torch.as_tensor(actions))
+    np.testing.assert_allclose(critic_values(model, obs, actions), ((q1 + q2) / 2).numpy()[:, 0], rtol=1e-6)
 
 
 def test_joint_controls_entropy_target_reaches_its_learner_alone_and_names_it():

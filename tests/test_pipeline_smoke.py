@@ -275,8 +275,8 @@ def test_a_start_box_the_arm_cannot_reach_is_refused_before_any_training(smoke_r
 
 @pytest.mark.slow
 def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, tmp_path, capsys):
-    """[transfer] algo, joint control's own learner (joint_algo, joint_net_arch, joint_gradient_steps)
-    and reward scale, joint_angles and start_box reach the agents; the yardstick alone (recovered =
+    """[transfer] algo, joint control's own learner (joint_algo, joint_net_arch, joint_gradient_steps),
+    reward scale and hold, joint_angles and start_box reach the agents; the yardstick alone (recovered =
     false) needs no method's agent, and the same yardstick is reused once the methods' agents join."""
     from experts.training import load_model
 
@@ -288,6 +288,7 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
         "transfer.joint_gradient_steps=2",
         "transfer.joint_reward_scale=5",
         "transfer.joint_angles=true",
+        "transfer.joint_hold=true",
         box,
     ]
     sets = [part for option in options for part in ("--set", option)]
@@ -296,7 +297,8 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
     assert (results["algo"], results["joint_angles"], len(results["start_box"])) == ("tqc", True, 2)
     assert results["learner"] == (
         "PandaReach-v3: sb3 tqc + HER, every step; "
-        "PandaReachJoints-v3: sb3 sac + HER, 2 gradient steps every env step, rewards x 5"
+        "PandaReachJoints-v3: sb3 sac + HER, 2 gradient steps every env step, rewards x 5, "
+        "stays where its critic rates staying as high"
     )
     assert [(a["env_id"], a["algo"]) for a in results["agents"]] == [
         ("PandaReach-v3", "tqc"),

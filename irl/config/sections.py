@@ -357,6 +357,14 @@ class TransferConfig:
         lambda v: isinstance(v, bool),
         "in joint control (PandaReachJoints-v3) the observation also holds the arm's 7 joint angles",
     )
+    joint_hold: bool = spec(
+        False,
+        "true or false",
+        lambda v: isinstance(v, bool),
+        "in joint control every fresh agent, acting greedily, stays still (action 0) wherever its own "
+        "critic rates staying at least as high as its action: the arm stops at the goal instead of "
+        "wandering out through its null space",
+    )
     start_box: list[list[float]] = spec(
         [],
         "[] or [[x, y, z], [x, y, z]], a low corner below a high one, metres",
@@ -393,14 +401,15 @@ class TransferConfig:
     )
 
     def learner_in(self, env_id: str) -> dict[str, Any]:
-        """algo, net_arch, gradient_steps, reward_scale and target_entropy_per_dim of the fresh agents in
-        ``env_id``, as set: in joint control the joint_ keys that are set replace them."""
+        """algo, net_arch, gradient_steps, reward_scale, target_entropy_per_dim and hold of the fresh
+        agents in ``env_id``, as set: in joint control the joint_ keys that are set replace them."""
         values = {
             "algo": self.algo,
             "net_arch": self.net_arch,
             "gradient_steps": self.gradient_steps,
             "reward_scale": 1.0,
             "target_entropy_per_dim": -1.0,
+            "hold": False,
         }
         if env_id in JOINT_CONTROL_ENVS:
             own = {
@@ -411,6 +420,7 @@ class TransferConfig:
                 "target_entropy_per_dim": self.joint_target_entropy_per_dim,
             }
             values |= {key: value for key, value in own.items() if value not in ("", [], -1)}
+            values["hold"] = self.joint_hold
         return values
 
 

@@ -70,9 +70,10 @@ def transfer_learner(config: Config) -> str:
 
 
 def _transfer_learner_in(config: Config, env_id: str) -> str:
-    scale = config.transfer.learner_in(env_id)["reward_scale"]
+    own = config.transfer.learner_in(env_id)
     name = transfer_settings(config, env_id).learner
-    return name if scale == 1.0 else f"{name}, rewards x {scale:g}"
+    name = name if own["reward_scale"] == 1.0 else f"{name}, rewards x {own['reward_scale']:g}"
+    return f"{name}, stays where its critic rates staying as high" if own["hold"] else name
 
 
 def stage_learner(stage: str, config: Config) -> str | None:
