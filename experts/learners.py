@@ -303,17 +303,18 @@ def greedy_actions(policy: Any, obs: dict[str, np.ndarray]) -> np.ndarray:
 def critic_values(model: BaseAlgorithm, obs: dict[str, np.ndarray], actions: np.ndarray) -> np.ndarray:
     """The model's own estimate of the return of each row's action (in its action box) from its
     observation: the mean over its critics, and over TQC's quantiles, as its actor's loss reads them."""
-    scaled = model.policy.scale_action(np.asarray(actions, dtype=np.float32))
+    policy: Any = model.policy
+    scaled = policy.scale_action(np.asarray(actions, dtype=np.float32))
     if not is_jax(model):
-        observation, _ = model.policy.obs_to_tensor(obs)
+        observation, _ = policy.obs_to_tensor(obs)
         with torch.no_grad():
-            values = model.critic(observation, torch.as_tensor(scaled))
+            values = policy.critic(observation, torch.as_tensor(scaled))
         if isinstance(values, tuple):  # TD3, DDPG, SAC: one (n, 1) per critic; TQC: (n, critics, quantiles)
             values = torch.cat(values, dim=1)
         return values.reshape(len(scaled), -1).mean(dim=1).numpy()
     import jax
 
-    flat, _ = model.policy.prepare_obs(obs)
+    flat, _ = policy.prepare_obs(obs)
     rngs = {"dropout": jax.random.PRNGKey(0)}  # no learner here sets a dropout rate
     per_critic = []
     for name, state in _train_states(model):
