@@ -188,11 +188,13 @@ def test_a_models_critic_value_is_the_mean_of_its_critics():
 
     env = training_env(EnvSettings("PandaReachJoints-v3", 20, Stream.TRANSFER_TRAIN, 0))
     model = build_model(AgentSettings(algo="td3", **TINY), env, seed=0)
+    env.observation_space.seed(0)
+    env.action_space.seed(0)
     obs = {key: np.stack([space.sample() for _ in range(5)]) for key, space in env.observation_space.items()}
     actions = np.stack([env.action_space.sample() for _ in range(5)])
     with torch.no_grad():
         q1, q2 = model.critic(model.policy.obs_to_tensor(obs)[0], torch.as_tensor(actions))
-    np.testing.assert_allclose(critic_values(model, obs, actions), ((q1 + q2) / 2).numpy()[:, 0], rtol=1e-6)
+    np.testing.assert_allclose(critic_values(model, obs, actions), ((q1 + q2) / 2).numpy()[:, 0], atol=1e-6)
 
 
 def test_joint_controls_entropy_target_reaches_its_learner_alone_and_names_it():
