@@ -418,9 +418,9 @@ class TransferConfig:
                 "gradient_steps": self.joint_gradient_steps,
                 "reward_scale": self.joint_reward_scale,
                 "target_entropy_per_dim": self.joint_target_entropy_per_dim,
+                "hold": self.joint_hold,
             }
             values |= {key: value for key, value in own.items() if value not in ("", [], -1)}
-            values["hold"] = self.joint_hold
         return values
 
 

@@ -199,7 +199,8 @@ def _train_and_score(
     if (done := finished_with_key(folder, key, "transfer metrics", "transfer --force")) is not None:
         log(f"transfer: {agent.name} in {env_id}: finished earlier; reused")
         return scores_from(done, str(folder / "metrics.json"))
-    scale = cfg.learner_in(env_id)["reward_scale"]
+    own = cfg.learner_in(env_id)
+    scale = own["reward_scale"]
     reward = _reward(config, agent, scale)
     settings = transfer_settings(config, env_id)
     seed = transfer_seed(cfg.seed, agent.name, env_id)
@@ -221,7 +222,7 @@ def _train_and_score(
     with staged_folder(folder) as staging:
         save_model(model, staging / "model.zip")
         seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
-        episodes = runner.run(Saved(staging / "model.zip", hold=cfg.learner_in(env_id)["hold"]), seeds)
+        episodes = runner.run(Saved(staging / "model.zip", hold=own["hold"]), seeds)
         result = dataclasses.replace(
             true_task_scores(config, episodes),
             key=key,
