@@ -67,6 +67,7 @@ class AgentSettings:
     train_freq: int = 1  # env steps between updates, and gradient steps in each (one batched call in sbx)
     gradient_steps: int = -1  # gradient steps in each update instead; -1: train_freq's
     target_entropy_per_dim: float = -1.0  # SAC, TQC, CrossQ: their entropy target over the action size
+    initial_entropy_coef: float = -1.0  # SAC, TQC, CrossQ: where their tuned coefficient starts; -1: 1.0
 
     @property
     def updates(self) -> int:
@@ -78,6 +79,8 @@ class AgentSettings:
         name = learner_name(self.backend, self.algo, self.train_freq, self.updates)
         if self.target_entropy_per_dim != -1.0:
             name += f", entropy target {self.target_entropy_per_dim:g} per action dimension"
+        if self.initial_entropy_coef != -1.0:
+            name += f", entropy coefficient from {self.initial_entropy_coef:g}"
         return name
 
 
@@ -199,6 +202,8 @@ def build_model(
     extra: dict[str, Any] = {} if settings.algo == "crossq" else {"tau": settings.tau}  # no target nets
     if entropy and settings.target_entropy_per_dim != -1.0:  # -1: the library's own, "auto"
         extra["target_entropy"] = settings.target_entropy_per_dim * env.action_space.shape[0]
+    if entropy and settings.initial_entropy_coef != -1.0:  # -1: "auto", which starts the coefficient at 1
+        extra["ent_coef"] = f"auto_{settings.initial_entropy_coef!r}"
     if settings.backend == "sb3":
         extra["device"] = "cpu"
     return cls(

@@ -215,6 +215,29 @@ def test_joint_controls_entropy_target_reaches_its_learner_alone_and_names_it():
     assert build_model(plain, env, seed=0).target_entropy == pytest.approx(-7.0)  # the library's "auto"
 
 
+def test_joint_controls_initial_entropy_coefficient_reaches_its_learner_alone_and_names_it():
+    """[transfer] joint_initial_entropy_coef: in joint control SAC/TQC/CrossQ start their tuned entropy
+    coefficient there (sbx and SB3 alike) and the learner's name says so; elsewhere the library's 1.0."""
+    from irl.config import load_config
+    from irl.pipeline.wiring import transfer_settings
+
+    config = load_config(CONFIGS / "reach_avoid.toml", ["transfer.joint_initial_entropy_coef=0.1"])
+    joints, own = (transfer_settings(config, env) for env in ("PandaReachJoints-v3", "PandaReach-v3"))
+    assert joints.initial_entropy_coef == 0.1 and own.initial_entropy_coef == -1.0
+    assert joints.learner.endswith(", entropy coefficient from 0.1")
+    assert "coefficient" not in own.learner
+    env = training_env(EnvSettings("PandaReachJoints-v3", 20, Stream.TRANSFER_TRAIN, 0))
+    for backend in ("sbx", "sb3"):
+        tiny = AgentSettings(**{**TINY, "algo": "tqc", "backend": backend, "initial_entropy_coef": 0.1})
+        for settings, start in ((tiny, 0.1), (dataclasses.replace(tiny, initial_entropy_coef=-1.0), 1.0)):
+            model = build_model(settings, env, seed=0)
+            if backend == "sbx":
+                value = float(model.ent_coef.apply({"params": model.ent_coef_state.params}))
+            else:
+                value = float(model.log_ent_coef.detach().exp().item())
+            assert value == pytest.approx(start, rel=1e-5), (backend, settings.initial_entropy_coef)
+
+
 def test_entropy_learners_add_no_action_noise():
     env = training_env(EnvSettings("PandaReach-v3", 20, Stream.TRANSFER_TRAIN, 0))
     for algo in ("sac", "tqc"):

@@ -38,6 +38,14 @@ def test_defaults_round_trip_through_toml(write_config):
             "transfer.joint_target_entropy_per_dim is an entropy target, and 'td3', the learner in joint",
         ),
         (
+            "[transfer]\njoint_initial_entropy_coef = 0.1\nalgo = 'td3'",
+            "transfer.joint_initial_entropy_coef is an entropy coefficient, and 'td3', the learner in joint",
+        ),
+        (
+            "[transfer]\njoint_initial_entropy_coef = 0",
+            "transfer.joint_initial_entropy_coef = 0.0 is invalid",
+        ),
+        (
             "[transfer]\njoint_target_entropy_per_dim = 0",
             "transfer.joint_target_entropy_per_dim = 0.0 is invalid",
         ),

@@ -31,7 +31,7 @@ def check_across_sections(config: Config, source: str) -> None:
 def _check_learners(config: Config, source: str) -> None:
     """Each learner's algorithm exists in its backend: sbx has no DDPG for dict observations, SB3 no
     CrossQ. The transfer agents use [apprentice] backend with [transfer] algo (and joint_algo); an entropy
-    target in joint control needs a learner there that has one."""
+    target or starting coefficient in joint control needs a learner there that has one."""
     apprentice_backend = ("apprentice.backend", config.apprentice.backend)
     pairs = [
         ("apprentice.algo", config.apprentice.algo, *apprentice_backend),
@@ -49,12 +49,19 @@ def _check_learners(config: Config, source: str) -> None:
                 f"{', '.join(LEARNER_ALGOS[backend])}); set {backend_key} = {other!r} or another algo"
             )
     joint = config.transfer.learner_in(JOINT_CONTROL_ENVS[0])
-    if joint["target_entropy_per_dim"] != -1.0 and (joint_algo := joint["algo"]) not in ENTROPY_ALGORITHMS:
-        raise UserError(
-            f"{source}: transfer.joint_target_entropy_per_dim is an entropy target, and {joint_algo!r}, the "
-            f"learner in joint control, has none; set transfer.joint_algo to one of "
-            f"{', '.join(ENTROPY_ALGORITHMS)} or leave the target at -1"
-        )
+    if (joint_algo := joint["algo"]) in ENTROPY_ALGORITHMS:
+        return
+    entropy_keys = (
+        ("target_entropy_per_dim", "an entropy target"),
+        ("initial_entropy_coef", "an entropy coefficient"),
+    )
+    for key, what in entropy_keys:
+        if joint[key] != -1.0:
+            raise UserError(
+                f"{source}: transfer.joint_{key} is {what}, and {joint_algo!r}, the learner in joint "
+                f"control, has none; set transfer.joint_algo to one of {', '.join(ENTROPY_ALGORITHMS)} or "
+                "leave it at -1"
+            )
 
 
 def _check_same_learner_peers(config: Config, source: str) -> None:

@@ -351,6 +351,13 @@ class TransferConfig:
         "in joint control the entropy target of SAC, TQC and CrossQ, per action dimension; -1: their own "
         "(minus the action dimension); lower keeps the learner's policy nearer its mean",
     )
+    joint_initial_entropy_coef: float = spec(
+        -1.0,
+        "-1 or a number > 0",
+        lambda v: v == -1 or v > 0,
+        "in joint control where the tuned entropy coefficient of SAC, TQC and CrossQ starts; -1: their "
+        "own 1.0, at which the entropy bonus outweighs reaching for the first third of 30,000 steps",
+    )
     joint_angles: bool = spec(
         False,
         "true or false",
@@ -401,14 +408,16 @@ class TransferConfig:
     )
 
     def learner_in(self, env_id: str) -> dict[str, Any]:
-        """algo, net_arch, gradient_steps, reward_scale, target_entropy_per_dim and hold of the fresh
-        agents in ``env_id``, as set: in joint control the joint_ keys that are set replace them."""
+        """algo, net_arch, gradient_steps, reward_scale, target_entropy_per_dim, initial_entropy_coef and
+        hold of the fresh agents in ``env_id``, as set: in joint control the joint_ keys that are set
+        replace them."""
         values = {
             "algo": self.algo,
             "net_arch": self.net_arch,
             "gradient_steps": self.gradient_steps,
             "reward_scale": 1.0,
             "target_entropy_per_dim": -1.0,
+            "initial_entropy_coef": -1.0,
             "hold": False,
         }
         if env_id in JOINT_CONTROL_ENVS:
@@ -418,6 +427,7 @@ class TransferConfig:
                 "gradient_steps": self.joint_gradient_steps,
                 "reward_scale": self.joint_reward_scale,
                 "target_entropy_per_dim": self.joint_target_entropy_per_dim,
+                "initial_entropy_coef": self.joint_initial_entropy_coef,
                 "hold": self.joint_hold,
             }
             values |= {key: value for key, value in own.items() if value not in ("", [], -1)}

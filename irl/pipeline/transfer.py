@@ -97,6 +97,7 @@ _LATER_KEYS = {
     "gradient_steps": -1,
     "reward_scale": 1.0,
     "target_entropy_per_dim": -1.0,
+    "initial_entropy_coef": -1.0,
     "hold": False,
 }
 #: The same for [apprentice] keys: the learner's library and update rhythm.

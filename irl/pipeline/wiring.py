@@ -33,7 +33,7 @@ def agent_settings(section: AgentConfig, gamma: float) -> "AgentSettings":
 
 
 #: AgentSettings fields that only [transfer] sets (no [expert] or [apprentice] key holds them).
-TRANSFER_ONLY = ("target_entropy_per_dim",)
+TRANSFER_ONLY = ("target_entropy_per_dim", "initial_entropy_coef")
 
 #: The stages that train RL agents, and which section's learner trains them.
 LEARNER_SECTIONS = {
@@ -57,6 +57,7 @@ def transfer_settings(config: Config, env_id: str) -> "AgentSettings":
         net_arch=tuple(own["net_arch"] or apprentice.net_arch),
         gradient_steps=apprentice.gradient_steps if own["gradient_steps"] == -1 else own["gradient_steps"],
         target_entropy_per_dim=own["target_entropy_per_dim"],
+        initial_entropy_coef=own["initial_entropy_coef"],
     )
 
 
