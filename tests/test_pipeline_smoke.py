@@ -276,8 +276,9 @@ def test_a_start_box_the_arm_cannot_reach_is_refused_before_any_training(smoke_r
 @pytest.mark.slow
 def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, tmp_path, capsys):
     """[transfer] algo, joint control's own learner (joint_algo, joint_net_arch, joint_gradient_steps),
-    reward scale and hold, joint_angles and start_box reach the agents; the yardstick alone (recovered =
-    false) needs no method's agent, and the same yardstick is reused once the methods' agents join."""
+    reward scale, initial entropy coefficient and hold, joint_angles and start_box reach the agents; the
+    yardstick alone (recovered = false) needs no method's agent, and the same yardstick is reused once the
+    methods' agents join."""
     from experts.training import load_model
 
     run = own_copy(smoke_run, tmp_path)
@@ -287,6 +288,7 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
     options += [
         "transfer.joint_gradient_steps=2",
         "transfer.joint_reward_scale=5",
+        "transfer.joint_initial_entropy_coef=0.5",
         "transfer.joint_angles=true",
         "transfer.joint_hold=true",
         box,
@@ -297,8 +299,8 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
     assert (results["algo"], results["joint_angles"], len(results["start_box"])) == ("tqc", True, 2)
     assert results["learner"] == (
         "PandaReach-v3: sb3 tqc + HER, every step; "
-        "PandaReachJoints-v3: sb3 sac + HER, 2 gradient steps every env step, rewards x 5, "
-        "stays where its critic rates staying as high"
+        "PandaReachJoints-v3: sb3 sac + HER, 2 gradient steps every env step, entropy coefficient from 0.5, "
+        "rewards x 5, stays where its critic rates staying as high"
     )
     assert [(a["env_id"], a["algo"]) for a in results["agents"]] == [
         ("PandaReach-v3", "tqc"),
@@ -310,6 +312,7 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
     plain = load_model(run / "transfer/true-reward/PandaReach-v3/model.zip")
     assert (type(joints).__name__, type(plain).__name__) == ("_SAC", "_TQC")
     assert joints.policy_kwargs["net_arch"] == [24, 8]  # not [apprentice]'s [16]
+    assert (joints.ent_coef, plain.ent_coef) == ("auto_0.5", "auto")  # where its coefficient started
     assert plain.policy_kwargs["net_arch"] == [16]  # joint control's layers stay there
     assert joints.observation_space["observation"].shape == (13,)  # 6 of the robot + 7 joint angles
     assert plain.observation_space["observation"].shape == (6,)  # joint angles only in joint control
