@@ -356,7 +356,7 @@ class TransferConfig:
         "-1 or a number > 0",
         lambda v: v == -1 or v > 0,
         "in joint control where the tuned entropy coefficient of SAC, TQC and CrossQ starts; -1: their "
-        "own 1.0, at which the entropy bonus outweighs reaching for the first third of 30,000 steps",
+        "own 1.0 (under avoid's unit reward the entropy bonus then outweighs reaching for 10,000 steps)",
     )
     joint_angles: bool = spec(
         False,
