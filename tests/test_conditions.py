@@ -206,7 +206,7 @@ def test_joint_controls_entropy_target_reaches_its_learner_alone_and_names_it():
     config = load_config(CONFIGS / "reach_avoid.toml", ["transfer.joint_target_entropy_per_dim=-2"])
     joints, own = (transfer_settings(config, env) for env in ("PandaReachJoints-v3", "PandaReach-v3"))
     assert joints.target_entropy_per_dim == -2.0 and own.target_entropy_per_dim == -1.0
-    assert ", entropy target -2 per action dimension" in joints.learner
+    assert joints.learner.endswith(", entropy target -2 per action dimension, entropy coefficient from 0.1")
     assert "entropy" not in own.learner
     tiny = AgentSettings(**{**TINY, "algo": "tqc", "backend": "sbx", "target_entropy_per_dim": -2.0})
     env = training_env(EnvSettings("PandaReachJoints-v3", 20, Stream.TRANSFER_TRAIN, 0))

@@ -49,14 +49,12 @@ def _check_learners(config: Config, source: str) -> None:
                 f"{', '.join(LEARNER_ALGOS[backend])}); set {backend_key} = {other!r} or another algo"
             )
     joint = config.transfer.learner_in(JOINT_CONTROL_ENVS[0])
-    if (joint_algo := joint["algo"]) in ENTROPY_ALGORITHMS:
-        return
-    entropy_keys = (
-        ("target_entropy_per_dim", "an entropy target"),
-        ("initial_entropy_coef", "an entropy coefficient"),
-    )
-    for key, what in entropy_keys:
-        if joint[key] != -1.0:
+    entropy_keys = {
+        "target_entropy_per_dim": "an entropy target",
+        "initial_entropy_coef": "an entropy coefficient",
+    }
+    for key, what in entropy_keys.items():
+        if joint[key] != -1.0 and (joint_algo := joint["algo"]) not in ENTROPY_ALGORITHMS:
             raise UserError(
                 f"{source}: transfer.joint_{key} is {what}, and {joint_algo!r}, the learner in joint "
                 f"control, has none; set transfer.joint_algo to one of {', '.join(ENTROPY_ALGORITHMS)} or "
