@@ -176,12 +176,12 @@ class SB3Policy:
         self.hold = hold
 
     @classmethod
-    def load(cls, path: Path, like: Any = None, hold: bool = False) -> "SB3Policy":
+    def load(cls, path: Path, like: Any = None) -> "SB3Policy":
         """Load ``path``; with ``like`` (an env) its spaces must match the model's."""
         from experts.training import load_model
 
         with _global_random_state_kept():
-            return cls(load_model(path, like), hold)
+            return cls(load_model(path, like))
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         if self.jax:
@@ -347,7 +347,9 @@ def behaviour_digest(path: Path) -> str | None:
 
 @functools.lru_cache(maxsize=8)
 def _cached_model(path: Path, digest: str | None, like: Any, hold: bool) -> SB3Policy:
-    return SB3Policy.load(path, like, hold)
+    policy = SB3Policy.load(path, like)
+    policy.hold = hold
+    return policy
 
 
 @functools.lru_cache(maxsize=4)
