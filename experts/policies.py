@@ -163,17 +163,22 @@ class SB3Policy:
     model's jitted actor reads the flattened numpy observation, as in sbx's ``predict``.
 
     With ``hold``, a row's action is 0 (panda-gym's "stay": no change of the arm's target) wherever the
-    model's own critic rates staying at least as high as its greedy action. Where the reward is flat, at
-    the goal, nothing in the actor's loss pins its action, and in joint control it wanders through the
-    arm's null space and out (notebook, 2026-12-22); the critic's own comparison stops it there.
+    model's own critic rates staying at least as high as its greedy action, less ``hold_margin`` times
+    that action's value in size. Where the reward is flat, at the goal, nothing in the actor's loss pins
+    its action, and in joint control it wanders through the arm's null space and out (notebook,
+    2026-12-22); the critic's own comparison stops it there. The greedy action's value is the one its
+    actor was trained to push up, errors included, so a margin asks moving to be clearly better
+    (notebook, 2026-12-24).
     """
 
-    def __init__(self, model, hold: bool = False) -> None:  # noqa: ANN001  (any SB3 or sbx off-policy model)
+    def __init__(  # noqa: ANN001  (model: any SB3 or sbx off-policy model)
+        self, model, hold: bool = False, hold_margin: float = 0.0
+    ) -> None:
         self.model = model
         self.policy = model.policy
         self.policy.set_training_mode(False)
         self.jax = is_jax(model)
-        self.hold = hold
+        self.hold, self.hold_margin = hold, hold_margin
 
     @classmethod
     def load(cls, path: Path, like: Any = None) -> "SB3Policy":
@@ -192,7 +197,8 @@ class SB3Policy:
 
     def _held(self, obs: dict[str, np.ndarray], actions: np.ndarray) -> np.ndarray:
         stay = np.zeros_like(actions)
-        staying_is_as_good = critic_values(self.model, obs, stay) >= critic_values(self.model, obs, actions)
+        moving = critic_values(self.model, obs, actions)
+        staying_is_as_good = critic_values(self.model, obs, stay) >= moving - self.hold_margin * np.abs(moving)
         return np.where(staying_is_as_good[:, None], stay, actions)
 
     def _act(self, observation: Any) -> np.ndarray:
@@ -281,15 +287,16 @@ class Random:
 @dataclass(frozen=True)
 class Saved:
     """A saved SB3 model, checked against the spaces of ``like`` (an env) when built; with ``hold``, it
-    stays where its critic rates staying as high (:class:`SB3Policy`)."""
+    stays where its critic rates staying as high, less ``hold_margin`` (:class:`SB3Policy`)."""
 
     path: Path
     hold: bool = False
+    hold_margin: float = 0.0
 
     def build(self, chunk: int, like: Any = None) -> Policy:
         # Keyed by content: a model file rewritten within one mtime tick, or copied over with its old
         # mtime, must not be served from the cache.
-        return _cached_model(self.path, file_digest(self.path), like, self.hold)
+        return _cached_model(self.path, file_digest(self.path), like, self.hold, self.hold_margin)
 
 
 @dataclass(frozen=True)
@@ -346,9 +353,9 @@ def behaviour_digest(path: Path) -> str | None:
 
 
 @functools.lru_cache(maxsize=8)
-def _cached_model(path: Path, digest: str | None, like: Any, hold: bool) -> SB3Policy:
+def _cached_model(path: Path, digest: str | None, like: Any, hold: bool, hold_margin: float) -> SB3Policy:
     policy = SB3Policy.load(path, like)
-    policy.hold = hold
+    policy.hold, policy.hold_margin = hold, hold_margin
     return policy
 
 

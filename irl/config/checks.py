@@ -31,7 +31,8 @@ def check_across_sections(config: Config, source: str) -> None:
 def _check_learners(config: Config, source: str) -> None:
     """Each learner's algorithm exists in its backend: sbx has no DDPG for dict observations, SB3 no
     CrossQ. The transfer agents use [apprentice] backend with [transfer] algo (and joint_algo); an entropy
-    target or starting coefficient in joint control needs a learner there that has one."""
+    target or starting coefficient in joint control needs a learner there that has one, and a hold margin
+    needs the hold."""
     apprentice_backend = ("apprentice.backend", config.apprentice.backend)
     pairs = [
         ("apprentice.algo", config.apprentice.algo, *apprentice_backend),
@@ -60,6 +61,11 @@ def _check_learners(config: Config, source: str) -> None:
                 f"control, has none; set transfer.joint_algo to one of {', '.join(ENTROPY_ALGORITHMS)} or "
                 "leave it at -1"
             )
+    if joint["hold_margin"] and not joint["hold"]:
+        raise UserError(
+            f"{source}: transfer.joint_hold_margin = {joint['hold_margin']:g} is a margin of joint_hold, "
+            "which is off; set transfer.joint_hold = true or leave the margin at 0"
+        )
 
 
 def _check_same_learner_peers(config: Config, source: str) -> None:

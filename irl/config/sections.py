@@ -372,6 +372,13 @@ class TransferConfig:
         "critic rates staying at least as high as its action: the arm stops at the goal instead of "
         "wandering out through its null space",
     )
+    joint_hold_margin: float = spec(
+        0.0,
+        "a number >= 0 and < 1",
+        lambda v: 0 <= v < 1,
+        "with joint_hold: stay also where the critic rates its action higher by less than this share of "
+        "that action's value; 0: only where staying is rated as high",
+    )
     start_box: list[list[float]] = spec(
         [],
         "[] or [[x, y, z], [x, y, z]], a low corner below a high one, metres",
@@ -408,9 +415,9 @@ class TransferConfig:
     )
 
     def learner_in(self, env_id: str) -> dict[str, Any]:
-        """algo, net_arch, gradient_steps, reward_scale, target_entropy_per_dim, initial_entropy_coef and
-        hold of the fresh agents in ``env_id``, as set: in joint control the joint_ keys that are set
-        replace them."""
+        """algo, net_arch, gradient_steps, reward_scale, target_entropy_per_dim, initial_entropy_coef, hold
+        and hold_margin of the fresh agents in ``env_id``, as set: in joint control the joint_ keys that
+        are set replace them."""
         values = {
             "algo": self.algo,
             "net_arch": self.net_arch,
@@ -419,6 +426,7 @@ class TransferConfig:
             "target_entropy_per_dim": -1.0,
             "initial_entropy_coef": -1.0,
             "hold": False,
+            "hold_margin": 0.0,
         }
         if env_id in JOINT_CONTROL_ENVS:
             own = {
@@ -429,6 +437,7 @@ class TransferConfig:
                 "target_entropy_per_dim": self.joint_target_entropy_per_dim,
                 "initial_entropy_coef": self.joint_initial_entropy_coef,
                 "hold": self.joint_hold,
+                "hold_margin": self.joint_hold_margin,
             }
             values |= {key: value for key, value in own.items() if value not in ("", [], -1)}
         return values

@@ -99,6 +99,7 @@ _LATER_KEYS = {
     "target_entropy_per_dim": -1.0,
     "initial_entropy_coef": -1.0,
     "hold": False,
+    "hold_margin": 0.0,
 }
 #: The same for [apprentice] keys: the learner's library and update rhythm.
 _LATER_APPRENTICE_KEYS = {"backend": "sb3", "train_freq": 1, "gradient_steps": -1}
@@ -223,7 +224,7 @@ def _train_and_score(
     with staged_folder(folder) as staging:
         save_model(model, staging / "model.zip")
         seeds = episode_seeds(Stream.EVALUATION, run.seed, config.evaluate.episodes)
-        episodes = runner.run(Saved(staging / "model.zip", hold=own["hold"]), seeds)
+        episodes = runner.run(Saved(staging / "model.zip", own["hold"], own["hold_margin"]), seeds)
         result = dataclasses.replace(
             true_task_scores(config, episodes),
             key=key,
@@ -314,14 +315,17 @@ def _given_source(config: Config, paths: RunPaths, runner: RolloutRunner, log: L
     path, env_id = Path(config.transfer.fine_tune_from), runner.env_id
     folder = paths.transfer_agent(TASK_ONLY_AGENT, env_id)
     sections = config.to_dict()
-    hold = config.transfer.learner_in(env_id)["hold"]
+    own = config.transfer.learner_in(env_id)
+    hold, margin = own["hold"], own["hold_margin"]
     variant = {"joint_angles": runner.variant.joint_angles, "start_box": config.transfer.start_box}
+    if hold:  # later keys: off, older keys stand
+        variant |= {"hold": True} | ({"hold_margin": margin} if margin else {})
     key = content_key(
         {
             "given": file_digest(path),
             "env_id": env_id,
             "config": {k: sections[k] for k in ("run", "style")},
-            "variant": (variant | {"hold": True}) if hold else variant,  # a later key: off, older keys stand
+            "variant": variant,
             "style": config.expert.style,
             "episodes": config.evaluate.episodes,
             "region": config.demos.goal_region,
@@ -334,7 +338,7 @@ def _given_source(config: Config, paths: RunPaths, runner: RolloutRunner, log: L
     with staged_folder(folder) as staging:
         copy_file(path, staging / "model.zip")
         seeds = episode_seeds(Stream.EVALUATION, config.run.seed, config.evaluate.episodes)
-        episodes = runner.run(Saved(staging / "model.zip", hold=hold), seeds)
+        episodes = runner.run(Saved(staging / "model.zip", hold, margin), seeds)
         result = dataclasses.replace(
             true_task_scores(config, episodes),
             key=key,

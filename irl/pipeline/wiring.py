@@ -74,7 +74,10 @@ def _transfer_learner_in(config: Config, env_id: str) -> str:
     own = config.transfer.learner_in(env_id)
     name = transfer_settings(config, env_id).learner
     name = name if own["reward_scale"] == 1.0 else f"{name}, rewards x {own['reward_scale']:g}"
-    return f"{name}, stays where its critic rates staying as high" if own["hold"] else name
+    if not own["hold"]:
+        return name
+    margin = f", less {own['hold_margin']:g} of its action's value" if own["hold_margin"] else ""
+    return f"{name}, stays where its critic rates staying as high{margin}"
 
 
 def stage_learner(stage: str, config: Config) -> str | None:
