@@ -168,7 +168,8 @@ def test_each_learner_builds_relabels_with_the_learned_reward_and_loads(
 
 def _check_hold(model):
     """With ``hold`` a row's action is 0 exactly where the model's own critic rates 0 at least as high
-    as the greedy action; elsewhere the greedy action stands."""
+    as the greedy action (with ``hold_margin``, less that share of the greedy action's value); elsewhere
+    the greedy action stands."""
     rng = np.random.default_rng(0)
     obs = {
         "observation": rng.normal(0.0, 0.5, (64, 13)).astype(np.float32),
@@ -181,6 +182,12 @@ def _check_hold(model):
     stays = staying >= acting
     assert 0 < stays.sum() < 64, stays.sum()  # this batch takes both branches
     np.testing.assert_array_equal(SB3Policy(model, hold=True)(obs), np.where(stays[:, None], 0.0, greedy))
+    gaps = (acting - staying) / np.abs(acting)  # how much higher moving is rated, as a share of its value
+    margin = float(np.median(gaps[~stays]))  # a margin that makes some rows stay, not all
+    more = staying >= acting - margin * np.abs(acting)
+    assert (more >= stays).all() and stays.sum() < more.sum() < 64, (stays.sum(), more.sum())
+    held = SB3Policy(model, hold=True, hold_margin=margin)(obs)
+    np.testing.assert_array_equal(held, np.where(more[:, None], 0.0, greedy))
 
 
 def test_a_models_critic_value_is_the_mean_of_its_critics():

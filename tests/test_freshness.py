@@ -167,6 +167,7 @@ def test_joint_controls_own_learner_is_a_new_agent_there_only():
             "transfer.joint_reward_scale=1",
             "transfer.joint_target_entropy_per_dim=-1",
             "transfer.joint_initial_entropy_coef=-1",
+            "transfer.joint_hold_margin=0",
         ]
         config = load_config(CONFIGS / "reach_avoid.toml", [*unset, *overrides])
         return _agent_key(config, _Agent("true-reward", np.array([1.0, 0.0])), env_id, None)
@@ -182,6 +183,8 @@ def test_joint_controls_own_learner_is_a_new_agent_there_only():
     assert key("PandaReach-v3", "transfer.joint_target_entropy_per_dim=-2") == key("PandaReach-v3")
     assert key(joints, "transfer.joint_initial_entropy_coef=0.1") != key(joints)
     assert key("PandaReach-v3", "transfer.joint_initial_entropy_coef=0.1") == key("PandaReach-v3")
+    assert key(joints, "transfer.joint_hold_margin=0.05") != key(joints)  # reach_avoid holds in joint control
+    assert key("PandaReach-v3", "transfer.joint_hold_margin=0.05") == key("PandaReach-v3")
 
 
 def test_a_trained_experts_checks_are_a_line_of_its_parameters_on_any_worker_count():

@@ -276,7 +276,7 @@ def test_a_start_box_the_arm_cannot_reach_is_refused_before_any_training(smoke_r
 @pytest.mark.slow
 def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, tmp_path, capsys):
     """[transfer] algo, joint control's own learner (joint_algo, joint_net_arch, joint_gradient_steps),
-    reward scale, initial entropy coefficient and hold, joint_angles and start_box reach the agents; the
+    reward scale, initial entropy coefficient and hold (with its margin), joint_angles and start_box reach the agents; the
     yardstick alone (recovered = false) needs no method's agent, and the same yardstick is reused once the
     methods' agents join."""
     from experts.training import load_model
@@ -291,6 +291,7 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
         "transfer.joint_initial_entropy_coef=0.5",
         "transfer.joint_angles=true",
         "transfer.joint_hold=true",
+        "transfer.joint_hold_margin=0.05",
         box,
     ]
     sets = [part for option in options for part in ("--set", option)]
@@ -300,7 +301,7 @@ def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, 
     assert results["learner"] == (
         "PandaReach-v3: sb3 tqc + HER, every step; "
         "PandaReachJoints-v3: sb3 sac + HER, 2 gradient steps every env step, entropy coefficient from 0.5, "
-        "rewards x 5, stays where its critic rates staying as high"
+        "rewards x 5, stays where its critic rates staying as high, less 0.05 of its action's value"
     )
     assert [(a["env_id"], a["algo"]) for a in results["agents"]] == [
         ("PandaReach-v3", "tqc"),
