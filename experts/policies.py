@@ -198,7 +198,8 @@ class SB3Policy:
     def _held(self, obs: dict[str, np.ndarray], actions: np.ndarray) -> np.ndarray:
         stay = np.zeros_like(actions)
         moving = critic_values(self.model, obs, actions)
-        staying_is_as_good = critic_values(self.model, obs, stay) >= moving - self.hold_margin * np.abs(moving)
+        enough = moving - self.hold_margin * np.abs(moving)
+        staying_is_as_good = critic_values(self.model, obs, stay) >= enough
         return np.where(staying_is_as_good[:, None], stay, actions)
 
     def _act(self, observation: Any) -> np.ndarray:

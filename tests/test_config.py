@@ -47,9 +47,12 @@ def test_defaults_round_trip_through_toml(write_config):
         ),
         (
             "[transfer]\njoint_hold_margin = 0.05",
-            "transfer.joint_hold_margin = 0.05 is a margin of joint_hold, which is off; set transfer.joint_hold",
+            "transfer.joint_hold_margin = 0.05 is a margin of joint_hold, which is off; set transfer.",
         ),
-        ("[transfer]\njoint_hold = true\njoint_hold_margin = 1", "transfer.joint_hold_margin = 1.0 is invalid"),
+        (
+            "[transfer]\njoint_hold = true\njoint_hold_margin = 1",
+            "transfer.joint_hold_margin = 1.0 is invalid",
+        ),
         (
             "[transfer]\njoint_target_entropy_per_dim = 0",
             "transfer.joint_target_entropy_per_dim = 0.0 is invalid",

@@ -276,9 +276,9 @@ def test_a_start_box_the_arm_cannot_reach_is_refused_before_any_training(smoke_r
 @pytest.mark.slow
 def test_transfer_with_another_learner_joint_angles_and_drawn_starts(smoke_run, tmp_path, capsys):
     """[transfer] algo, joint control's own learner (joint_algo, joint_net_arch, joint_gradient_steps),
-    reward scale, initial entropy coefficient and hold (with its margin), joint_angles and start_box reach the agents; the
-    yardstick alone (recovered = false) needs no method's agent, and the same yardstick is reused once the
-    methods' agents join."""
+    reward scale, initial entropy coefficient and hold (with its margin), joint_angles and start_box reach
+    the agents; the yardstick alone (recovered = false) needs no method's agent, and the same yardstick is
+    reused once the methods' agents join."""
     from experts.training import load_model
 
     run = own_copy(smoke_run, tmp_path)
