@@ -69,6 +69,7 @@ def test_defaults_round_trip_through_toml(write_config):
         ("[irl]\nepsilon = 0", "irl.epsilon = 0.0 is invalid"),
         ("[apprentice]\nstop_gap = -0.1", "apprentice.stop_gap = -0.1 is invalid; expected a number >= 0"),
         ("[irl]\nmethods = ['maxent']", "irl.methods = ['maxent'] is invalid"),
+        ("[irl]\nmixture = 'best'", "irl.mixture = 'best' is invalid; expected one of nearest, best-within"),
         ("[irl]\nmethods = ['mwal', 'mwal']", "irl.methods = ['mwal', 'mwal'] is invalid"),
         ("[features]\nmap = 'xyz'", "features.map = 'xyz' is invalid; expected one of reach_rbf"),
         ("[expert]\ntimesteps = 'lots'", "expert.timesteps = 'lots' has the wrong type"),

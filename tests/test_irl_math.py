@@ -3,8 +3,9 @@ import numpy as np
 import pytest
 
 from common.errors import SolverError
+from irl.maths.iteration import mean_unit_weights
 from irl.maths.max_margin import max_margin_weights
-from irl.maths.mixture import mixture_weights
+from irl.maths.mixture import best_mixture_weights, mixture_weights
 from irl.maths.mwal import mwal_beta, mwal_weights, oriented
 from irl.maths.projection import projected_mu_bar, projection_weights
 from irl.maths.solver import solve
@@ -39,6 +40,40 @@ def test_max_margin_is_zero_inside_the_hull():
     assert t == pytest.approx(0.0, abs=1e-6)
     lam = mixture_weights(np.array([0.2, 0.2]), mus)
     np.testing.assert_allclose(lam @ mus, [0.2, 0.2], atol=1e-6)
+
+
+def test_best_mixture_within_noise_leans_to_what_w_rates_higher():
+    # mu_E between a slower apprentice (0.4) and a quicker one (0.6): the nearest mixture blends them.
+    mu_expert, mus, w = np.array([0.5, 0.0]), np.array([[0.4, 0.0], [0.6, 0.0]]), np.array([1.0, 0.0])
+    np.testing.assert_allclose(mixture_weights(mu_expert, mus), [0.5, 0.5], atol=1e-6)
+    np.testing.assert_allclose(best_mixture_weights(mu_expert, mus, w, 0.15), [0.0, 1.0], atol=1e-6)
+    # Within 0.05 only: the point 0.05 beyond mu_E on the quicker side, mu = (0.55, 0).
+    np.testing.assert_allclose(best_mixture_weights(mu_expert, mus, w, 0.05), [0.25, 0.75], atol=1e-5)
+    np.testing.assert_allclose(best_mixture_weights(mu_expert, mus, -w, 0.05), [0.75, 0.25], atol=1e-5)
+
+
+def test_best_mixture_is_the_nearest_where_the_radius_allows_no_other():
+    mus = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
+    mu_expert = np.array([2.0, 0.0])  # nearest: the vertex (1, 0), at distance 1
+    lam = best_mixture_weights(mu_expert, mus, np.array([0.0, 1.0]), 0.5)
+    np.testing.assert_allclose(lam, mixture_weights(mu_expert, mus), atol=1e-9)
+
+
+def test_best_mixture_stays_within_the_radius_and_rates_at_least_the_nearest():
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        k = int(rng.integers(2, 5))
+        mus, mu_expert = rng.uniform(0, 1, size=(5, k)), rng.uniform(0.3, 0.7, size=k)
+        w, radius = rng.normal(size=k), float(rng.uniform(0.01, 0.3))
+        nearest, best = mixture_weights(mu_expert, mus), best_mixture_weights(mu_expert, mus, w, radius)
+        assert np.all(best >= 0) and best.sum() == pytest.approx(1.0)
+        d_nearest = np.linalg.norm(mu_expert - nearest @ mus)
+        assert np.linalg.norm(mu_expert - best @ mus) <= max(radius, d_nearest) + 1e-6
+        assert w @ (best @ mus) >= w @ (nearest @ mus) - 1e-6
+
+
+def test_mean_unit_weights_weighs_every_w_alike():
+    np.testing.assert_allclose(mean_unit_weights(np.array([[3.0, 0.0], [0.0, -0.5]])), [0.5, -0.5])
 
 
 def test_invariants_on_random_problems():

@@ -3,9 +3,12 @@
 import numpy as np
 import pytest
 
-from irl.maths.loop import run_irl
+from irl.config import Config
+from irl.maths.iteration import Iteration
+from irl.maths.loop import LoopResult, run_irl
 from irl.maths.methods import METHODS
 from irl.maths.mixture import mixture_weights
+from irl.pipeline.learn import history_record
 
 SIZE, GAMMA = 5, 0.9
 MOVES = [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)]
@@ -184,3 +187,31 @@ def test_the_loop_stops_at_epsilon_or_at_mu_e_noise_along_a_direction_where_larg
     assert stop_threshold(config, at_1) == pytest.approx(0.067 / 2**0.5)
     off = load_config(CONFIGS / "reach_avoid.toml", ["irl.noise_floor_factor=0"])
     assert stop_threshold(off, at_1) == 0.005
+
+
+def test_the_history_holds_the_mixture_its_rule_picks():
+    # Two apprentices either side of mu_E: the nearest mixture blends them, "best-within-noise" takes
+    # the one the mean of their unit w rates higher, as mu_E's noise allows (2 x its noise floor = 0.2).
+    iterations = (
+        Iteration(index=0, w=None, t=None, mu=np.array([0.0, 0.0]), mu_stderr=np.zeros(2)),
+        Iteration(index=1, w=np.array([1.0, 0.0]), t=0.5, mu=np.array([0.6, 0.0]), mu_stderr=np.zeros(2)),
+        Iteration(index=2, w=np.array([0.0, 1.0]), t=0.1, mu=np.array([0.4, 0.0]), mu_stderr=np.zeros(2)),
+    )
+    result = LoopResult(iterations, final_w=np.array([0.0, 1.0]), final_t=0.0, stop_reason="converged")
+    expert = {
+        "mu": [0.5, 0.0],
+        "stderr": [0.1, 0.0],
+        "noise_floor": 0.1,
+        "feature_map": "m",
+        "components": ["a", "b"],
+    }
+
+    def mixture(rule):
+        config = Config()
+        config.irl.mixture = rule
+        return history_record("max-margin", config, expert, result, wall=1.0).mixture
+
+    np.testing.assert_allclose(mixture("nearest").lam, [0.5, 0.5], atol=1e-6)
+    best = mixture("best-within-noise")
+    np.testing.assert_allclose(best.lam, [1.0, 0.0], atol=1e-6)
+    assert best.over.endswith("of those within 0.2000 of mu_E, the best under the mean of their unit w")

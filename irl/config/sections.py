@@ -21,6 +21,7 @@ ENTROPY_ALGORITHMS = ("sac", "tqc", "crossq")
 HER_STRATEGIES = ("future", "final", "episode")
 NOISE_TYPES = ("gaussian", "ornstein-uhlenbeck", "none")
 TRANSFER_REWARDS = ("mean", "largest-lambda", "last")
+MIXTURE_RULES = ("nearest", "best-within-noise")
 TRANSFER_ALGOS = RL_ALGOS
 JOINT_CONTROL_ENVS = ("PandaReachJoints-v3", "PandaReachJointsDense-v3")
 EVALUATED_APPRENTICES = ("mixtures", "all")
@@ -212,6 +213,13 @@ class IrlConfig:
     )
     max_iterations: int = positive_int(4, "at most this many apprentices per method")
     mu_episodes: int = positive_int(100, "rollouts per apprentice to estimate its mu")
+    mixture: str = choice(
+        "nearest",
+        MIXTURE_RULES,
+        "the output mixture of max-margin and projection: the one nearest mu_E (Abbeel & Ng), or of those "
+        "within twice mu_E's noise floor, the one the recovered reward (the mean of the apprentices' unit "
+        "w) rates highest",
+    )
 
 
 @dataclass

@@ -28,3 +28,9 @@ class Iteration:
     mu: np.ndarray
     mu_stderr: np.ndarray
     metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def mean_unit_weights(ws: np.ndarray) -> np.ndarray:
+    """The mean of the unit rows of ``ws`` (n, k): a loop's recovered reward, keeping what each step added."""
+    ws = np.asarray(ws, dtype=np.float64)
+    return np.mean(ws / np.linalg.norm(ws, axis=1, keepdims=True), axis=0)

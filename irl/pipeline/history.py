@@ -12,7 +12,7 @@ import numpy as np
 from common.errors import UserError
 from common.files import file_digest, publish_folder, read_json, write_json
 from common.records import read_record_file
-from irl.maths.iteration import Iteration
+from irl.maths.iteration import Iteration, mean_unit_weights
 from irl.pipeline.schemas import HistoryRecord
 
 ITERATION_DIR = re.compile(r"iter_(\d{3})")
@@ -116,7 +116,7 @@ def transfer_weights(history: HistoryRecord, rule: str) -> tuple[list[int], np.n
     """(the apprentices whose w it comes from, w) by ``rule``: "mean", "largest-lambda" or "last"."""
     trained = {it.index: np.asarray(it.w, dtype=np.float64) for it in history.apprentices}
     if rule == "mean":
-        return list(trained), np.mean([w / np.linalg.norm(w) for w in trained.values()], axis=0)
+        return list(trained), mean_unit_weights(np.stack(list(trained.values())))
     if rule == "last":
         index = max(trained)
     else:

@@ -21,7 +21,7 @@ from common.files import to_json, write_if_changed
 from common.records import write_record
 from experts.envs import env_steps
 from irl.config import Config
-from irl.maths.iteration import Iteration
+from irl.maths.iteration import Iteration, mean_unit_weights
 from irl.maths.loop import LoopResult, run_irl
 from irl.maths.methods import UNIFORM_MIXTURE, Method
 from irl.maths.mixture import fit_mixture
@@ -146,6 +146,23 @@ def _log_to_stderr(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+def _preferred(
+    config: Config, apprentices: list[Iteration], noise_floor: float
+) -> tuple[np.ndarray, float] | None:
+    """``irl.mixture = "best-within-noise"``: (the recovered reward, twice mu_E's noise floor); else None."""
+    if config.irl.mixture != "best-within-noise" or not apprentices:
+        return None
+    return mean_unit_weights(np.stack([it.w for it in apprentices])), 2.0 * noise_floor
+
+
+def _mixture_rule(uniform: bool, prefer: tuple[np.ndarray, float] | None) -> str:
+    if uniform:
+        return ", uniform"
+    if prefer is None:
+        return ""
+    return f"; of those within {prefer[1]:.4f} of mu_E, the best under the mean of their unit w"
+
+
 def history_record(
     method: str, config: Config, expert: dict[str, Any], result: LoopResult, wall: float
 ) -> HistoryRecord:
@@ -161,8 +178,9 @@ def history_record(
     apprentices = [it for it in result.iterations if it.index >= 1]
     candidates = apprentices or list(result.iterations)
     uniform = method in UNIFORM_MIXTURE
-    mixture = fit_mixture(mu_expert, np.stack([it.mu for it in candidates]), uniform)
     noise_floor = float(expert["noise_floor"])
+    prefer = _preferred(config, apprentices, noise_floor)
+    mixture = fit_mixture(mu_expert, np.stack([it.mu for it in candidates]), uniform, prefer)
     iterations = tuple(
         IterationRecord(
             **iteration_to_json(it),
@@ -194,7 +212,7 @@ def history_record(
         stop_reason=result.stop_reason,
         final_t_below_noise_floor=bool(result.final_t <= noise_floor),
         mixture=MixtureRecord(
-            over="pi^(1..n): the apprentices only" + (", uniform" if uniform else ""),
+            over="pi^(1..n): the apprentices only" + _mixture_rule(uniform, prefer),
             indices=[it.index for it in candidates],
             lam=mixture.lam.tolist(),
             mu=mixture.mu.tolist(),

@@ -200,7 +200,7 @@ def summary_lines(histories: dict[str, HistoryRecord]) -> list[str]:
         )
         lines.append(
             f"{method}: stopped by {h.stop_reason} after {len(h.iterations) - 1} apprentice(s), "
-            f"final t = {h.final_t:.4f} over pi^(0..n){noise}; mixture of apprentices "
+            f"final t = {h.final_t:.4f} over pi^(0..n){noise}; mixture over {mix.over}, "
             f"lambda = [{lam}], ||mu_E - mu_mix|| = "
             f"{mix.distance_to_expert:.4f} ({100 * mix.relative_distance:.1f}% of ||mu_E||); "
             f"{h.apprentice_env_steps} apprentice env steps, {h.wall_s:.0f} s{versus}"
