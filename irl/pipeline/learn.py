@@ -152,7 +152,8 @@ def _preferred(
     """``irl.mixture = "best-within-noise"``: (the recovered reward, twice mu_E's noise floor); else None."""
     if config.irl.mixture != "best-within-noise" or not apprentices:
         return None
-    return mean_unit_weights(np.stack([it.w for it in apprentices])), 2.0 * noise_floor
+    ws = np.stack([it.w for it in apprentices if it.w is not None])  # every apprentice has its w
+    return mean_unit_weights(ws), 2.0 * noise_floor
 
 
 def _mixture_rule(uniform: bool, prefer: tuple[np.ndarray, float] | None) -> str:
