@@ -31,8 +31,8 @@ def mixture_weights(mu_expert: np.ndarray, mus: np.ndarray) -> np.ndarray:
 
 
 def best_mixture_weights(mu_expert: np.ndarray, mus: np.ndarray, w: np.ndarray, radius: float) -> np.ndarray:
-    """Of the mixtures within ``radius`` of mu_E (none: the nearest one), the one that ``w`` rates
-    highest: ``max_lam w @ (lam @ mus)`` s.t. ``||mu_E - lam @ mus||_2 <= radius``.
+    """Of the mixtures within ``radius`` of mu_E, the one that ``w`` rates highest: ``max_lam w @ (lam @
+    mus)`` s.t. ``||mu_E - lam @ mus||_2 <= radius``; the nearest mixture where none lies that close.
 
     mu_E is an estimate: mixtures closer to it than its noise all carry Abbeel & Ng's guarantee, and the
     nearest one can blend in a policy that reaches later or less, to match an expert slower than the
