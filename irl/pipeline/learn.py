@@ -180,7 +180,7 @@ def history_record(
     candidates = apprentices or list(result.iterations)
     uniform = method in UNIFORM_MIXTURE
     noise_floor = float(expert["noise_floor"])
-    prefer = _preferred(config, apprentices, noise_floor)
+    prefer = None if uniform else _preferred(config, apprentices, noise_floor)
     mixture = fit_mixture(mu_expert, np.stack([it.mu for it in candidates]), uniform, prefer)
     iterations = tuple(
         IterationRecord(
